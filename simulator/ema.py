@@ -368,7 +368,7 @@ def simulate_ema(actuator: ActuatorParameters, mission: MissionProfile, t_start_
                  sample_rate_hz: float = 8000.0, crack_depth_m: float = 0.0, temperature_c: float = 20.0,
                  seed: int = 0, settle_s: float = 0.3, model: G.GearboxModel | None = None,
                  mode: str = "position", speed_ref_rad_s=None, iq_ref_a=None,
-                 planet_channels: bool = True) -> EmaResult:
+                 planet_channels: bool = True, step_s: float | None = None) -> EmaResult:
     """Run the actuator over [t_start_s, t_start_s + duration_s] of the mission. The run starts
     ``settle_s`` earlier on the mission's own commands, from static equilibrium at the
     commanded angle and rate, and that start-up is discarded.
@@ -378,7 +378,8 @@ def simulate_ema(actuator: ActuatorParameters, mission: MissionProfile, t_start_
     ``model``: the gearbox model (default ``actuator_gearbox_model(actuator)``, quasi-static;
     pass one with ``fidelity='full'`` for the full torsional model). ``planet_channels=False``
     leaves out the per-planet speeds, accelerations, forces and deflections (the truth channels
-    stay), which saves their decimation."""
+    stay), which saves their decimation. ``step_s`` overrides the automatic solver step (for
+    convergence studies; it is shortened to fit the output grid)."""
     if mode not in ("position", "speed", "current"):
         raise ValueError(f"mode: value {mode!r} must be 'position', 'speed' or 'current'")
     if not (duration_s > 0 and math.isfinite(duration_s)):
@@ -407,7 +408,10 @@ def simulate_ema(actuator: ActuatorParameters, mission: MissionProfile, t_start_
     rng = np.random.default_rng(seed)
 
     # time grid of control periods and the mission's signals on it
-    dt_max = min(model.max_stable_step_s(), model.in_band_omega_dt / (math.pi * sample_rate_hz))
+    if step_s is not None and not (step_s > 0 and math.isfinite(step_s)):
+        raise ValueError(f"step_s: value {step_s!r} must be > 0")
+    dt_max = step_s if step_s is not None else min(model.max_stable_step_s(),
+                                                   model.in_band_omega_dt / (math.pi * sample_rate_hz))
     spb = max(1, int(math.ceil(1.0 / (dec * sample_rate_hz * dt_max) - 1e-9)))
     dt = 1.0 / (dec * sample_rate_hz * spb)
     n_sub = spb * blocks_per_ctrl
@@ -474,7 +478,7 @@ def simulate_ema(actuator: ActuatorParameters, mission: MissionProfile, t_start_
                 or name.startswith(("truth_cracked_tooth_force_n_", "sun_planet_stiffness_n_per_m_"))]
     else:
         keep = list(range(len(names)))
-    data = G.decimate_samples(out, dec, keep)[:, n_settle:]
+    data = G.decimate_samples(out, dec, keep, start=n_settle, steps_per_block=spb)
     names = [names[k] for k in keep]
     sig = {name: np.ascontiguousarray(data[k]) for k, name in enumerate(names)}
     cracked_force = sum(sig.pop(f"truth_cracked_tooth_force_n_{j + 1}") for j in range(n_pl))

@@ -43,18 +43,20 @@ with arms rho_1, rho_2 (thesis eq. 3.2-3.3, 3.18-3.23; sign smoothed by tanh(v_s
 dissipative by construction. Windage and tare act on the sun (thesis ch. 3.2).
 
 Integrator: classical RK4 at a fixed step chosen from the highest natural frequency of the
-linearised system (maximum mesh stiffness): omega_max dt <= 0.5, where RK4's relative
-frequency error on the top mode is (omega dt)^4 / 120 = 5e-4 and far smaller in the measured
-band. A step in which any mesh changes contact state (enters or leaves the backlash dead zone)
-is redone with 16 sub-steps. Outputs are averaged over blocks of steps (boxcar, first null at
-the block rate, ``decimation`` x the output rate) and then decimated to the output rate with scipy's
-zero-phase FIR filter (20 x the decimation factor + 1 taps, ``fir_decimate``).
+linearised system (maximum mesh stiffness): omega_max dt <= ``OMEGA_DT`` = 1, where RK4's
+relative frequency error on the top mode is (omega dt)^4 / 120 = 0.8 % and far smaller in the
+measured band, and from the output band (``in_band_omega_dt``). A step in which any mesh
+changes contact state (enters or leaves the backlash dead zone) is redone with 16 sub-steps.
+Outputs are averaged over blocks of steps (trapezoidal, ``decimation`` blocks per output
+sample; a sample is centred on the block that starts at its time stamp) and then decimated to
+the output rate with scipy's zero-phase FIR filter (20 x the decimation factor + 1 taps,
+``fir_decimate``), with the block averages' droop equalised (``block_decimation_filter``).
 
 Quasi-static model (``GearboxModel(fidelity='quasi_static')``, the actuator's default): the
 sun's and planets' local deviations are algebraic (their local inertia dropped, their
 rigid-body inertial loads kept; ``_local_solve_qs``), which removes the local modes (27-53 kHz
 for the ``ema`` preset, far above the measured band) and keeps the load and input-shaft modes;
-the step is then set by the input-shaft mode and the output band (``in_band_omega_dt``).
+the step is then set by the input-shaft mode (``QS_OMEGA_DT``) and the output band.
 Validated against the full model in tests/test_gearbox_quasi_static.py.
 """
 
@@ -102,9 +104,9 @@ FULL, QUASI_STATIC = 0, 1
 # ``*_kind`` drivers, so each model gets its own machine code without the other's branches)
 
 #: Output decimation: blocks at 4 x the output rate, then a zero-phase FIR decimation by 4;
-#: 3 for the quasi-static model, whose step may reach a third of the output period.
+#: 2 for the quasi-static model, whose step may reach half the output period.
 DECIMATION = 4
-QS_DECIMATION = 3
+QS_DECIMATION = 2
 
 #: Mesh-table resolution: nodes per mesh cycle (stiffness jumps at contact start and end are
 #: resolved to 1/512 of a mesh cycle, far below one solver step).
@@ -114,6 +116,12 @@ TABLE_NODES_PER_CYCLE = 512
 #: (omega dt)^4 / 120 = 0.8 % on the top mode, 1e-4 at a third of it; convergence checked
 #: by halving the step in tests/test_gearbox.py).
 OMEGA_DT = 1.0
+
+#: The same for the quasi-static model, whose top retained mode (the input-shaft mode, 6.3 kHz
+#: for the ``ema`` preset) lies above the recorded band: RK4's frequency error on it is
+#: (omega dt)^4 / 120 = 2.4 % and its numerical damping ratio about 2 %, far inside the
+#: stability limit 2.83; the in-band output converges (docs/validation.md, "Quasi-static gearbox").
+QS_OMEGA_DT = 1.3
 
 #: Output channels (per solver step, then averaged and decimated), with units.
 CHANNELS = (
@@ -125,18 +133,18 @@ _N_FIXED = len(CHANNELS)
 
 
 @numba.njit(cache=True, fastmath=True)
-def _fir_decimate_into(xs, h, factor, cols, out):
-    """out[i, k] = sum_m h[m] xs[k factor + m - half, cols[i]] for sample-major xs (samples, channels),
-    indices clamped to the record (edge padding); h symmetric (tap pairs summed first). The
-    inner loop runs over the channels of one sample (contiguous); fastmath lets it vectorise
-    (deterministic on a given machine)."""
+def _fir_decimate_into(xs, h, factor, cols, start, out):
+    """out[i, k] = sum_m h[m] xs[(start + k) factor + m - half, cols[i]] for sample-major xs
+    (samples, channels), indices clamped to the record (edge padding); h symmetric (tap pairs
+    summed first). The inner loop runs over the channels of one sample (contiguous); fastmath
+    lets it vectorise (deterministic on a given machine)."""
     taps = h.shape[0]
     half = (taps - 1) // 2
     n = xs.shape[0]
     n_ch = cols.shape[0]
     acc = np.empty(n_ch)
     for k in range(out.shape[1]):
-        centre = k * factor
+        centre = (start + k) * factor
         mid = min(centre, n - 1)
         for i in range(n_ch):
             acc[i] = h[half] * xs[mid, cols[i]]
@@ -159,20 +167,39 @@ def decimation_filter(factor: int) -> np.ndarray:
     return h / h.sum()
 
 
+def block_decimation_filter(factor: int, steps_per_block: int) -> np.ndarray:
+    """``decimation_filter`` with the droop of the kernels' block averages equalised: the
+    trapezoidal average of ``steps_per_block`` steps has the response 1 - (omega sigma)^2 / 2 + ...
+    (sigma^2 its time variance); the 3-tap filter [-a, 1 + 2a, -a] at the block rate, with
+    a = sigma^2 / (2 T_block^2), cancels that term (one step per block, the quasi-static
+    default: 0.4 % droop at a tenth of the block rate instead of 4.9 %)."""
+    w = np.full(steps_per_block + 1, 1.0)
+    w[0] = w[-1] = 0.5
+    w /= w.sum()
+    t = np.arange(steps_per_block + 1) / steps_per_block - 0.5  # in block periods
+    a = 0.5 * float(np.sum(w * t * t))
+    return np.convolve(decimation_filter(factor), [-a, 1.0 + 2.0 * a, -a])
+
+
 def fir_decimate(x: np.ndarray, factor: int) -> np.ndarray:
     """Zero-phase FIR decimation along the last axis of a 2-D array with ``decimation_filter``,
     evaluated only at the kept samples; the ends are padded with the edge values."""
     return decimate_samples(np.ascontiguousarray(x.T), factor)
 
 
-def decimate_samples(xs: np.ndarray, factor: int, columns=None) -> np.ndarray:
+def decimate_samples(xs: np.ndarray, factor: int, columns=None, start: int = 0,
+                     steps_per_block: int | None = None) -> np.ndarray:
     """``fir_decimate`` of sample-major data xs (samples, channels), the kernels' block layout,
-    for the channel indices ``columns`` (default all); returns (channels, samples)."""
+    for the channel indices ``columns`` (default all), output samples from ``start`` on (the
+    ones before, e.g. a discarded start-up, are not computed); returns (channels, samples).
+    ``steps_per_block``: xs are the kernels' block averages of that many steps, whose droop is
+    equalised (``block_decimation_filter``)."""
     cols = np.arange(xs.shape[1]) if columns is None else np.asarray(columns, dtype=np.int64)
     if factor == 1:
-        return np.ascontiguousarray(xs[:, cols].T)
-    out = np.empty((cols.size, (xs.shape[0] + factor - 1) // factor))
-    _fir_decimate_into(xs, decimation_filter(factor), factor, cols, out)
+        return np.ascontiguousarray(xs[start:, cols].T)
+    h = decimation_filter(factor) if steps_per_block is None else block_decimation_filter(factor, steps_per_block)
+    out = np.empty((cols.size, max((xs.shape[0] + factor - 1) // factor - start, 0)))
+    _fir_decimate_into(xs, h, factor, cols, start, out)
     return out
 
 
@@ -813,7 +840,7 @@ def _integrate_batch(kind, q0s, qd0s, dt, n_blocks, steps_per_block, ps, psi, mi
     for i in numba.prange(q0s.shape[0]):
         blocks = np.empty((n_blocks, n_aux))
         _integrate(kind, q0s[i], qd0s[i], dt, n_blocks, steps_per_block, ps[i], psi, minv, tabs[i], blocks)
-        _fir_decimate_into(blocks, h, factor, np.arange(n_aux), outs[i])
+        _fir_decimate_into(blocks, h, factor, np.arange(n_aux), 0, outs[i])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1078,8 +1105,11 @@ class GearboxModel:
         w2 = np.sort(w2[w2 > 1e-10 * max(w2.max(), 1.0)])  # drops only the rigid mode (w2 ~ 0)
         return np.sqrt(w2) / (2 * math.pi)
 
-    def max_stable_step_s(self, omega_dt: float = OMEGA_DT) -> float:
-        """Step for omega_max dt = ``omega_dt`` (the accuracy criterion, module docstring)."""
+    def max_stable_step_s(self, omega_dt: float | None = None) -> float:
+        """Step for omega_max dt = ``omega_dt`` (the accuracy criterion, module docstring;
+        default ``OMEGA_DT``, ``QS_OMEGA_DT`` for the quasi-static model)."""
+        if omega_dt is None:
+            omega_dt = OMEGA_DT if self.kind == FULL else QS_OMEGA_DT
         f_max = max(self.natural_frequencies_hz("speed").max(), self.natural_frequencies_hz("torque").max())
         return omega_dt / (2 * math.pi * f_max)
 
@@ -1256,10 +1286,11 @@ class GearboxModel:
     @property
     def in_band_omega_dt(self) -> float:
         """Bound on 2 pi (f_out / 2) dt: 0.5 where free modes lie in the output band (full
-        model: RK4 frequency error (omega dt)^4 / 120 = 5e-4), 1.1 where the band above the top
-        retained mode holds forced response only (quasi-static model: RK4's quadrature error
-        (omega dt)^4 / 2880 = 5e-4)."""
-        return 0.5 if self.kind == FULL else 1.1
+        model: RK4 frequency error (omega dt)^4 / 120 = 5e-4), 1.6 where the band holds forced
+        response only above the top retained mode (quasi-static model: RK4's quadrature error
+        (omega dt)^4 / 2880 = 2e-3 at f_out / 2, 1.4e-4 at f_out / 4, the recorded band's edge
+        at the sensors' 2x internal rate)."""
+        return 0.5 if self.kind == FULL else 1.6
 
     @property
     def decimation(self) -> int:
@@ -1269,9 +1300,9 @@ class GearboxModel:
     def time_grid(self, duration_s: float, sample_rate_hz: float, settle_s: float,
                   step_s: float | None = None):
         """Solver step and output layout: ``steps_per_block`` steps are averaged into one block
-        sample at 4 x the output rate (boxcar), and the blocks are decimated by 4 to the output
-        rate (zero-phase FIR); the decimation factor is fixed so that the output filter does not
-        depend on the step.
+        sample at ``decimation`` x the output rate (trapezoidal), and the blocks are decimated
+        by ``decimation`` to the output rate (zero-phase FIR, droop equalised); the decimation
+        factor is fixed per model so that the output filter does not depend on the step.
 
         The step obeys omega_max dt <= OMEGA_DT and, for accuracy inside the output band,
         2 pi (f_out / 2) dt <= ``in_band_omega_dt``, and is shortened to fit an integer number of
@@ -1319,7 +1350,8 @@ class GearboxModel:
         _integrate(self.kind, q0, qd0, dt, n_blocks, spb, p, psi, self.minv_for(case), tab, out)
         if not np.all(np.isfinite(out)):
             raise FloatingPointError(f"gearbox simulation diverged for {case} (step {dt:.3g} s)")
-        return self._result(case, decimate_samples(out, decimation), sample_rate_hz, n_settle, dt, info)
+        return self._result(case, decimate_samples(out, decimation, steps_per_block=spb), sample_rate_hz,
+                            n_settle, dt, info)
 
 
     def integrate_states(self, case: GearboxCase, n_steps: int, step_s: float):
@@ -1387,13 +1419,13 @@ def simulate_gearbox_batch(model: GearboxModel, cases: Sequence[GearboxCase], du
     psi = np.asarray(model.params.gear_set.planet_angles_rad)
     minv = model.minv_for(cases[0])
     if parallel:
-        _integrate_batch(model.kind, q0s, qd0s, dt, n_blocks, spb, ps, psi, minv, tabs, decimation_filter(decimation),
+        _integrate_batch(model.kind, q0s, qd0s, dt, n_blocks, spb, ps, psi, minv, tabs, block_decimation_filter(decimation, spb),
                          decimation, outs)
     else:
         for i in range(len(cases)):
             blocks = np.zeros((n_blocks, n_aux))
             _integrate(model.kind, q0s[i], qd0s[i], dt, n_blocks, spb, ps[i], psi, minv, tabs[i], blocks)
-            outs[i] = decimate_samples(blocks, decimation)
+            outs[i] = decimate_samples(blocks, decimation, steps_per_block=spb)
     return [model._result(c, outs[i], sample_rate_hz, n_settle, dt, vecs[i][4]) for i, c in enumerate(cases)]
 
 

@@ -8,7 +8,7 @@ import pytest
 from scipy import signal
 
 from simulator.ema import actuator_gearbox_model, ema_actuator, simulate_ema
-from simulator.gearbox import GearboxCase, GearboxModel
+from simulator.gearbox import GearboxCase, GearboxModel, block_decimation_filter
 from simulator.missions import mission
 
 
@@ -87,6 +87,58 @@ def test_actuator_crack_signature_matches_the_full_model(act, models):
     for ch in ("motor_speed_rad_s", "iq_a"):
         assert np.std(signal.sosfiltfilt(sos, b[ch])) == pytest.approx(np.std(signal.sosfiltfilt(sos, a[ch])), rel=0.05)
     assert runs["quasi_static"].solver_step_s > 5 * runs["full"].solver_step_s
+
+
+def test_default_step_reproduces_the_converged_actuator_output(act, models):
+    """The quasi-static model's default step (31.25 us at a 16 kHz simulation rate, its top
+    mode at omega dt = 1.23) against the same model at a sixth of it (converged): the f_sp
+    lines k = 1..6 agree to 1 %, the in-band (10 Hz - 3 kHz) rms to 1 % and the 1-3 kHz band
+    to 5 %, far below the reduction's own difference from the full model there (25-40 %)."""
+    fs = 16000.0
+    qs = models["quasi_static"]
+    runs = [simulate_ema(act, mission("ema_flight"), 3361.0, 1.0, sample_rate_hz=fs, crack_depth_m=8e-4, model=qs,
+                         step_s=s) for s in (None, 5.3e-6)]
+    default, ref = (r.signals for r in runs)
+    assert runs[0].solver_step_s == pytest.approx(1 / 32000)  # one step per block: the fast path
+    assert runs[1].solver_step_s == pytest.approx(runs[0].solver_step_s / 6)
+    f_sp = 3 * ref["motor_speed_rad_s"].mean() / (2 * math.pi) * (1 - 1 / act.gearbox.gear_set.ratio)
+    band = signal.butter(4, [10.0, 3000.0], btype="bandpass", fs=fs, output="sos")
+    high = signal.butter(4, [1000.0, 3000.0], btype="bandpass", fs=fs, output="sos")
+    for ch in ("motor_speed_rad_s", "iq_a", "output_torque_nm", "truth_cracked_tooth_force_n"):
+        np.testing.assert_allclose(_line_amplitudes(default[ch], fs, f_sp, range(1, 7)),
+                                   _line_amplitudes(ref[ch], fs, f_sp, range(1, 7)), rtol=0.01, err_msg=ch)
+        for sos, tol in ((band, 0.01), (high, 0.05)):
+            x, y = signal.sosfiltfilt(sos, default[ch]), signal.sosfiltfilt(sos, ref[ch])
+            assert np.std(x) == pytest.approx(np.std(y), rel=tol), ch
+
+
+def test_recorded_sinusoid_keeps_its_amplitude_through_the_block_averages(act):
+    """A known input-torque sinusoid, recorded at 8 kHz by either model: its amplitude is kept
+    to 0.5 % at 1 and 2 kHz (the block averages' droop, 3.6 % at 2 kHz for the quasi-static
+    model's two-step blocks, is equalised by the decimation filter); its phase is the
+    sinusoid's half a block later (an output sample is centred on the block that starts at its
+    time stamp: 31 us here for the quasi-static model, 16 us for the full model)."""
+    for fid in ("quasi_static", "full"):
+        m = GearboxModel(act.drive_line_gearbox(), fidelity=fid)
+        t_block = 1.0 / (8000.0 * m.decimation)
+        for f in (1000.0, 2000.0):
+            case = GearboxCase(sun_speed_rpm=490.0, input_torque_nm=1.0, input_torque_amplitude_nm=0.1,
+                               input_torque_frequency_hz=f)
+            r = m.simulate(case, 0.25, 8000.0, settle_s=0.0)
+            t = r.time_s
+            basis = np.c_[np.sin(2 * math.pi * f * t), np.cos(2 * math.pi * f * t)]
+            s, c = np.linalg.lstsq(basis, r.signals["input_torque_nm"] - 1.0, rcond=None)[0]
+            assert math.hypot(s, c) == pytest.approx(0.1, rel=0.005), (fid, f)
+            lag_s = math.atan2(-c, s) / (2 * math.pi * f)
+            assert lag_s == pytest.approx(-0.5 * t_block, abs=0.02 * t_block), (fid, f)
+
+
+def test_block_decimation_filter_has_unit_gain_and_is_symmetric():
+    for factor, spb in ((2, 1), (2, 2), (4, 6)):
+        h = block_decimation_filter(factor, spb)
+        assert h.size == 20 * factor + 3
+        assert h.sum() == pytest.approx(1.0, abs=1e-12)
+        np.testing.assert_allclose(h, h[::-1], atol=1e-15)
 
 
 def test_halving_the_step_changes_the_quasi_static_output_little(models):
