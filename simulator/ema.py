@@ -418,7 +418,9 @@ def simulate_ema(actuator: ActuatorParameters, mission: MissionProfile, t_start_
     n_settle = int(math.ceil(settle_s * sample_rate_hz))
     n_out = int(round(duration_s * sample_rate_hz))
     n_ctrl = int(round((n_out + n_settle) * dec / blocks_per_ctrl))
-    t_ctrl = t_start_s - n_settle / sample_rate_hz + np.arange(n_ctrl) / f_ctrl
+    # output sample k averages the blocks around step (n_settle + k) dec spb: starting the
+    # mission's clock half a block early centres it on t_start_s + k / sample_rate_hz
+    t_ctrl = t_start_s - (n_settle + 0.5 / dec) / sample_rate_hz + np.arange(n_ctrl) / f_ctrl
     t_mission = np.clip(t_ctrl, mission.start_s, mission.end_s)
     flap_cmd = mission.position_command_rad(t_mission)
     flap_rate = mission.rate_command_rad_per_s(t_mission)

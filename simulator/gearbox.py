@@ -48,7 +48,8 @@ relative frequency error on the top mode is (omega dt)^4 / 120 = 0.8 % and far s
 measured band, and from the output band (``in_band_omega_dt``). A step in which any mesh
 changes contact state (enters or leaves the backlash dead zone) is redone with 16 sub-steps.
 Outputs are averaged over blocks of steps (trapezoidal, ``decimation`` blocks per output
-sample; a sample is centred on the block that starts at its time stamp) and then decimated to
+sample; the run starts half a block early so that each sample is centred on its time
+stamp) and then decimated to
 the output rate with scipy's zero-phase FIR filter (20 x the decimation factor + 1 taps,
 ``fir_decimate``), with the block averages' droop equalised (``block_decimation_filter``).
 
@@ -755,18 +756,18 @@ def _workspace(n, n_aux, n_pl):
 
 
 @numba.njit(cache=True)
-def _integrate(kind, q0, qd0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out):
+def _integrate(kind, q0, qd0, t0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out):
     """``_integrate_kind`` for a run-time model kind."""
     if kind == FULL:
-        return _integrate_kind(FULL, q0, qd0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out)
-    return _integrate_kind(QUASI_STATIC, q0, qd0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out)
+        return _integrate_kind(FULL, q0, qd0, t0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out)
+    return _integrate_kind(QUASI_STATIC, q0, qd0, t0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out)
 
 
 @numba.njit(cache=True)
-def _integrate_kind(kind, q0, qd0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out):
-    """Integrate n_blocks x steps_per_block steps; out[block, channel] = the channels' time
-    average over the block by the trapezoidal rule on the step instants (second order, so the
-    average does not depend on the step to first order)."""
+def _integrate_kind(kind, q0, qd0, t0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out):
+    """Integrate n_blocks x steps_per_block steps from time t0; out[block, channel] = the
+    channels' time average over the block by the trapezoidal rule on the step instants (second
+    order, so the average does not depend on the step to first order)."""
     kind = literally(kind)  # one compiled version per model, its other branches pruned
     q = q0.copy()
     qd = qd0.copy()
@@ -774,18 +775,18 @@ def _integrate_kind(kind, q0, qd0, dt, n_blocks, steps_per_block, p, psi, minv, 
     aux, scratch, gen, phys, buf, k1, qs, qds, bps = _workspace(q0.shape[0], n_aux, psi.shape[0])
     acc = np.zeros(n_aux)
     k = 0
-    _model_rhs(kind, 0.0, q, qd, p, psi, minv, tab, k1, aux, gen, phys, True)
+    _model_rhs(kind, t0, q, qd, p, psi, minv, tab, k1, aux, gen, phys, True)
     for blk in range(n_blocks):
         for c in range(n_aux):
             acc[c] = 0.5 * aux[c]
         for s in range(steps_per_block):
-            t = k * dt
+            t = t0 + k * dt
             if s > 0:
                 for c in range(n_aux):
                     acc[c] += aux[c]
             _step(kind, t, q, qd, dt, p, psi, minv, tab, k1, buf, scratch, gen, phys, qs, qds, bps)
             k += 1
-            _model_rhs(kind, k * dt, q, qd, p, psi, minv, tab, k1, aux, gen, phys, True)
+            _model_rhs(kind, t0 + k * dt, q, qd, p, psi, minv, tab, k1, aux, gen, phys, True)
         for c in range(n_aux):
             out[blk, c] = (acc[c] + 0.5 * aux[c]) / steps_per_block
     return q, qd
@@ -834,12 +835,12 @@ def _rhs_first_order(t, y, p, psi, minv, tab, n_aux):
 
 
 @numba.njit(cache=True, parallel=True)
-def _integrate_batch(kind, q0s, qd0s, dt, n_blocks, steps_per_block, ps, psi, minv, tabs, h, factor, outs):
+def _integrate_batch(kind, q0s, qd0s, t0, dt, n_blocks, steps_per_block, ps, psi, minv, tabs, h, factor, outs):
     """Cases in parallel: integrate into block averages, then decimate each case's channels."""
     n_aux = outs.shape[1]
     for i in numba.prange(q0s.shape[0]):
         blocks = np.empty((n_blocks, n_aux))
-        _integrate(kind, q0s[i], qd0s[i], dt, n_blocks, steps_per_block, ps[i], psi, minv, tabs[i], blocks)
+        _integrate(kind, q0s[i], qd0s[i], t0, dt, n_blocks, steps_per_block, ps[i], psi, minv, tabs[i], blocks)
         _fir_decimate_into(blocks, h, factor, np.arange(n_aux), 0, outs[i])
 
 
@@ -1347,7 +1348,8 @@ class GearboxModel:
         n_aux = n_channels(self.params.gear_set.n_planets)
         out = np.empty((n_blocks, n_aux))  # every block is written
         psi = np.asarray(self.params.gear_set.planet_angles_rad)
-        _integrate(self.kind, q0, qd0, dt, n_blocks, spb, p, psi, self.minv_for(case), tab, out)
+        _integrate(self.kind, q0, qd0, _start_time_s(n_settle, sample_rate_hz, decimation), dt, n_blocks, spb, p, psi,
+                   self.minv_for(case), tab, out)
         if not np.all(np.isfinite(out)):
             raise FloatingPointError(f"gearbox simulation diverged for {case} (step {dt:.3g} s)")
         return self._result(case, decimate_samples(out, decimation, steps_per_block=spb), sample_rate_hz,
@@ -1387,6 +1389,13 @@ class GearboxModel:
         return kin + pot
 
 
+def _start_time_s(n_settle: int, sample_rate_hz: float, decimation: int) -> float:
+    """Time of the first step such that output sample k, the decimated average of the block
+    that starts at (n_settle + k) / f_out on the step grid, is centred on k / f_out: the
+    settle time and half a block before zero."""
+    return -(n_settle + 0.5 / decimation) / sample_rate_hz
+
+
 def simulate_gearbox(params: GearboxParameters, case: GearboxCase, duration_s: float,
                      sample_rate_hz: float, **options) -> GearboxResult:
     """Simulate one operating point (see ``GearboxModel`` for the options)."""
@@ -1418,13 +1427,14 @@ def simulate_gearbox_batch(model: GearboxModel, cases: Sequence[GearboxCase], du
     outs = np.zeros((len(cases), n_aux, n_samples))
     psi = np.asarray(model.params.gear_set.planet_angles_rad)
     minv = model.minv_for(cases[0])
+    t0 = _start_time_s(n_settle, sample_rate_hz, decimation)
     if parallel:
-        _integrate_batch(model.kind, q0s, qd0s, dt, n_blocks, spb, ps, psi, minv, tabs, block_decimation_filter(decimation, spb),
-                         decimation, outs)
+        _integrate_batch(model.kind, q0s, qd0s, t0, dt, n_blocks, spb, ps, psi, minv, tabs,
+                         block_decimation_filter(decimation, spb), decimation, outs)
     else:
         for i in range(len(cases)):
             blocks = np.zeros((n_blocks, n_aux))
-            _integrate(model.kind, q0s[i], qd0s[i], dt, n_blocks, spb, ps[i], psi, minv, tabs[i], blocks)
+            _integrate(model.kind, q0s[i], qd0s[i], t0, dt, n_blocks, spb, ps[i], psi, minv, tabs[i], blocks)
             outs[i] = decimate_samples(blocks, decimation, steps_per_block=spb)
     return [model._result(c, outs[i], sample_rate_hz, n_settle, dt, vecs[i][4]) for i, c in enumerate(cases)]
 

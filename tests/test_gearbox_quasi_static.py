@@ -115,9 +115,8 @@ def test_default_step_reproduces_the_converged_actuator_output(act, models):
 def test_recorded_sinusoid_keeps_its_amplitude_through_the_block_averages(act):
     """A known input-torque sinusoid, recorded at 8 kHz by either model: its amplitude is kept
     to 0.5 % at 1 and 2 kHz (the block averages' droop, 3.6 % at 2 kHz for the quasi-static
-    model's two-step blocks, is equalised by the decimation filter); its phase is the
-    sinusoid's half a block later (an output sample is centred on the block that starts at its
-    time stamp: 31 us here for the quasi-static model, 16 us for the full model)."""
+    model's two-step blocks, is equalised by the decimation filter) and its phase is the
+    sinusoid's at the samples' time stamps (to 2 % of a block: 0.6 us)."""
     for fid in ("quasi_static", "full"):
         m = GearboxModel(act.drive_line_gearbox(), fidelity=fid)
         t_block = 1.0 / (8000.0 * m.decimation)
@@ -130,7 +129,7 @@ def test_recorded_sinusoid_keeps_its_amplitude_through_the_block_averages(act):
             s, c = np.linalg.lstsq(basis, r.signals["input_torque_nm"] - 1.0, rcond=None)[0]
             assert math.hypot(s, c) == pytest.approx(0.1, rel=0.005), (fid, f)
             lag_s = math.atan2(-c, s) / (2 * math.pi * f)
-            assert lag_s == pytest.approx(-0.5 * t_block, abs=0.02 * t_block), (fid, f)
+            assert lag_s == pytest.approx(0.0, abs=0.02 * t_block), (fid, f)
 
 
 def test_block_decimation_filter_has_unit_gain_and_is_symmetric():
