@@ -164,20 +164,13 @@ def add_dataset_commands(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
     g.set_defaults(func=_cmd_generate)
 
-    i = sub.add_parser("info", help="what a dataset holds: counts, channels, labels, conditions")
-    i.add_argument("directory", metavar="DIR")
-    i.add_argument("--json", action="store_true", help="print one JSON object")
-    i.set_defaults(func=_cmd_info)
-
-    v = sub.add_parser("verify", help="check every checksum and read every file")
-    v.add_argument("directory", metavar="DIR")
-    v.add_argument("--json", action="store_true", help="print one JSON object")
-    v.set_defaults(func=_cmd_verify)
-
-    x = sub.add_parser("index", help="rebuild manifest.jsonl from the files' own metadata")
-    x.add_argument("directory", metavar="DIR")
-    x.add_argument("--json", action="store_true", help="print one JSON object")
-    x.set_defaults(func=_cmd_index)
+    for name, what, func in (("info", "what a dataset holds: counts, channels, labels, conditions", _cmd_info),
+                             ("verify", "check every checksum and read every file", _cmd_verify),
+                             ("index", "rebuild manifest.jsonl from the files' own metadata", _cmd_index)):
+        c = sub.add_parser(name, help=what)
+        c.add_argument("directory", metavar="DIR")
+        c.add_argument("--json", action="store_true", help="print one JSON object")
+        c.set_defaults(func=func)
 
     e = sub.add_parser("export", help="export every recording as plain files")
     e.add_argument("directory", metavar="DIR")
