@@ -1305,7 +1305,7 @@ class GearboxModel:
         by ``decimation`` to the output rate (zero-phase FIR, droop equalised); the decimation
         factor is fixed per model so that the output filter does not depend on the step.
 
-        The step obeys omega_max dt <= OMEGA_DT and, for accuracy inside the output band,
+        The step obeys omega_max dt <= OMEGA_DT (QS_OMEGA_DT) and, for accuracy inside the output band,
         2 pi (f_out / 2) dt <= ``in_band_omega_dt``, and is shortened to fit an integer number of
         steps per block."""
         if not (duration_s > 0 and math.isfinite(duration_s)):
