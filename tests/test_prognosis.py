@@ -48,6 +48,7 @@ from phm.prognosis import (
     stratified_resample,
     systematic_resample,
 )
+from phm.prognosis.model import THRESHOLD_NODE_STEP
 from simulator.crack import (
     CrackGrowthMaterial,
     constant_factor,
@@ -976,3 +977,74 @@ def test_averaged_known_noise_is_the_same_posterior():
         prev = t
     np.testing.assert_allclose(one.predict_rul().quantile([0.05, 0.5, 0.95]),
                                mean.predict_rul().quantile([0.05, 0.5, 0.95]), rtol=3e-3)
+
+
+# --------------------------------------------------------------------------------------
+# 13. Compiled block maps (phm.prognosis.lookup) against np.interp on the same tables
+# --------------------------------------------------------------------------------------
+
+
+def _interp_reference(table, a, dg):
+    """One node's block by np.interp on its own damage table: (G(a) with -inf below an arrest
+    depth, remaining damage, depth after the block before the failure clamp)."""
+    g0 = np.where(table.arrest & (a < table.a_lo), -np.inf, np.interp(a, table.a_nodes, table.g_nodes))
+    rem = np.where(a >= table.a_failure, 0.0, table.g_failure - g0)
+    with np.errstate(invalid="ignore"):
+        moved = np.maximum(np.interp(np.clip(g0 + dg, 0.0, table.g_failure), table.g_nodes, table.a_nodes), a)
+    return g0, rem, np.where(np.isneginf(g0) | ~(dg > 0.0), a, moved)
+
+
+@pytest.mark.parametrize("log_dk0_sd", [0.0, 0.05])
+def test_compiled_propagate_equals_np_interp_reference(log_dk0_sd):
+    """``propagate`` (and the threshold nodes' levels, depths and deterministic lives) against an
+    independent reference, np.interp on each particle's own damage tables (those of
+    ``threshold_variant`` for the threshold nodes, blended (1 - w) x_k + w x_k+1), for random
+    particles and the table ends (below and at a_lo, a table row, at and beyond a_f), with the
+    same Gamma draws: within 1e-12 (the same arithmetic: in practice bit for bit)."""
+    m = model(flight_cv=0.1)
+    t = m.damage_table(SPECTRUM)
+    rng = np.random.default_rng(11)
+    ends = [0.5 * t.a_lo, t.a_lo, t.a_nodes[7], np.nextafter(t.a_failure, 0.0), t.a_failure, 1.01 * t.a_failure]
+    a = np.concatenate([rng.uniform(0.8 * t.a_lo, t.a_failure, 3000), ends])
+    th = REF + 0.2 * rng.standard_normal(a.size)
+    cycles = OBS_EVERY * NF
+    dg = m._damage_increment(th, cycles, SPECTRUM, np.random.default_rng(5))
+    if log_dk0_sd == 0.0:
+        q = None
+        g0, rem, moved = _interp_reference(t, a, dg)
+        failed = (a >= t.a_failure) | (g0 + dg >= t.g_failure)
+        frac = np.where(a >= t.a_failure, 0.0, np.clip(rem / dg, 0.0, 1.0))
+    else:
+        q = log_dk0_sd * rng.standard_normal(a.size)
+        q[:3] = [0.0, THRESHOLD_NODE_STEP, -3 * THRESHOLD_NODE_STEP]  # on a node: w = 0
+        u = q / THRESHOLD_NODE_STEP
+        k, w = np.floor(u).astype(int), u - np.floor(u)
+        per_node = np.empty((2, 3, a.size))
+        for side in (0, 1):
+            for j in np.unique(k + side):
+                sel = k + side == j
+                per_node[side][:, sel] = _interp_reference(m.threshold_variant(j).damage_table(SPECTRUM),
+                                                           a[sel], dg[sel])
+        rem = np.where(w > 0.0, (1.0 - w) * per_node[0, 1] + w * per_node[1, 1], per_node[0, 1])
+        moved = np.where(w > 0.0, (1.0 - w) * per_node[0, 2] + w * per_node[1, 2], per_node[0, 2])
+        failed = (a >= t.a_failure) | ((dg > 0.0) & (dg >= rem))
+        frac = np.where(a >= t.a_failure, 0.0, np.clip(rem / dg, 0.0, 1.0))
+        stack, i, _ = m._stack(q, SPECTRUM)
+        for side in (0, 1):
+            g_node, rem_node = stack.levels(a, i + side)
+            np.testing.assert_allclose(g_node, per_node[side, 0], rtol=1e-12, atol=0.0)
+            np.testing.assert_allclose(rem_node, per_node[side, 1], rtol=1e-12, atol=0.0)
+        g_query = np.clip(per_node[0, 0], 0.0, None) + dg
+        ref_depth = np.array([np.interp(g, tb.g_nodes, tb.a_nodes) for g, tb in
+                              zip(g_query, (m.threshold_variant(j).damage_table(SPECTRUM) for j in k))])
+        np.testing.assert_allclose(stack.depth(g_query, i), ref_depth, rtol=1e-12, atol=0.0)
+        life = m.cycles_to_failure(a, th, SPECTRUM, log_dk0=q)
+        ref_life = np.where(a >= t.a_failure, 0.0, np.maximum(rem, 0.0) / m.damage_rate(th))
+        np.testing.assert_allclose(life, ref_life, rtol=1e-12, atol=0.0)
+    res = m.propagate(a, th, cycles, SPECTRUM, np.random.default_rng(5), log_dk0=q)
+    np.testing.assert_array_equal(res.failed, failed)
+    np.testing.assert_allclose(res.a_m, np.where(failed, t.a_failure, np.minimum(moved, t.a_failure)),
+                               rtol=1e-12, atol=0.0)
+    np.testing.assert_allclose(res.failure_fraction, np.where(failed, frac, np.nan), rtol=1e-12, atol=0.0)
+    np.testing.assert_array_equal(res.damage_increment, np.where(np.isinf(rem), 0.0, dg))
+    assert res.failed[-2:].all() and not res.failed[-6:-4].any()  # at/beyond a_f failed, at/below a_lo not

@@ -18,15 +18,15 @@ considers it an outlier should drop it before ``update``). A NaN or infinite obs
 ``ValueError``.
 
 Particle filter (sequential importance resampling, Gordon et al. 1993) vectorised over the
-particles in both filtering and prediction: one Gamma draw and two np.interp per particle and
-block (``CrackStateSpace.propagate``), a vectorised Gaussian log-likelihood, log-sum-exp
-normalisation. Resampling (systematic, Kitagawa 1996, or stratified) only when the
-effective sample size ESS = 1 / sum w^2 falls below ``ess_threshold`` N. The static
-parameters theta (log10 C, and ln dK_0 / dK_0,material when the prior has ``log_dk0_sd`` > 0)
-are regularised with the Liu-West kernel shrinkage (Liu, J. and West, M.,
-"Combined parameter and state estimation in simulation-based filtering", in Doucet, de
-Freitas and Gordon (eds.), Sequential Monte Carlo Methods in Practice, Springer 2001,
-pp. 197-223): at each resampling, theta_i <- a theta_(k_i) + (1 - a) theta_bar + h sqrt(V) eps,
+particles in both filtering and prediction: one Gamma draw and one compiled pass of table
+look-ups per block (``CrackStateSpace.propagate``, ``phm.prognosis.lookup``), a vectorised
+Gaussian log-likelihood, log-sum-exp normalisation. Resampling (systematic, Kitagawa 1996,
+or stratified) only when the effective sample size ESS = 1 / sum w^2 falls below
+``ess_threshold`` N. The static parameters theta (log10 C, and ln dK_0 / dK_0,material when
+the prior has ``log_dk0_sd`` > 0) are regularised with the Liu-West kernel shrinkage (Liu, J.
+and West, M., "Combined parameter and state estimation in simulation-based filtering", in
+Doucet, de Freitas and Gordon (eds.), Sequential Monte Carlo Methods in Practice, Springer
+2001, pp. 197-223): at each resampling, theta_i <- a theta_(k_i) + (1 - a) theta_bar + h sqrt(V) eps,
 with a = (3 delta - 1)/(2 delta), h^2 = 1 - a^2 (discount factor delta, default 0.98),
 theta_bar and V the weighted mean and covariance before resampling; this keeps the mean and
 variance of the parameter cloud while giving duplicated particles distinct parameters, so
@@ -436,8 +436,8 @@ class ParticleFilter(RulEstimator):
         if cycles > 0.0:
             res = self.model.propagate(self.a, self.log10_c, cycles, spec, self.rng, log_dk0=self.log_dk0)
             failed = self.failed | res.failed
-            # keep the particles sorted by depth: the table look-ups (np.interp) of the next
-            # step run several times faster on sorted queries, and resampling keeps the order
+            # keep the particles sorted by depth: np.interp (RUL prediction) runs several times
+            # faster on sorted queries, and resampling keeps the order
             order = np.argsort(res.a_m, kind="stable")
             self.a, self.log10_c = res.a_m[order], self.log10_c[order]
             if self.log_dk0 is not None:

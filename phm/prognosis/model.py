@@ -35,8 +35,9 @@ threshold and K_c term. ``DamageTable`` builds G once per spectrum (cached): 6-p
 Gauss-Legendre on cells of x, with a = b_k + (b_{k+1} - b_k) x^2 on each segment between
 breakpoints b_k (the bins' threshold depths), which removes the square-root onset of the
 NASGRO threshold term (p = 0.5) and the integrable 1/sqrt singularity at the arrest depth;
-cubic Hermite (exact derivatives) densifies it, and np.interp evaluates G and its inverse
-vectorised over particles. Accuracy against ``simulator.crack.cycles_to_grow`` (RK45, rtol
+cubic Hermite (exact derivatives) densifies it, and linear interpolation evaluates G and its
+inverse (np.interp, and in ``propagate`` the compiled block maps of ``phm.prognosis.lookup``,
+bit for bit the same values). Accuracy against ``simulator.crack.cycles_to_grow`` (RK45, rtol
 1e-10): better than 1e-5 (tests/test_prognosis.py asks for 0.5 %).
 
 Process noise: the damage increment of a block is a Gamma process in cycles, mean
@@ -59,8 +60,8 @@ O(h^2): with h = 0.005 a life from 0.5 mm is within 5e-4 of the exact table's fo
 12 % above the material's, 1e-5 near it). The blend is between the nodes' block maps, so
 composing blocks is exact only on the nodes (a life integrated in 100-1000 blocks differs from
 the one-step value by ~2e-4), and near a spectrum's arrest depth it smooths the onset of
-growth over one node spacing. The nodes' tables are concatenated with offsets so
-that one np.interp serves every particle (``_TableStack``).
+growth over one node spacing. The nodes' tables are concatenated (``_TableStack``), each
+interpolated on its own table by one compiled loop over the particles (``lookup``).
 
 Measurement: a crack-depth estimate z = a + bias + v, v ~ N(0, sigma^2) ("gaussian"), or
 ln z = ln a + bias + v ("lognormal"); sigma comes from ``calibrate_measurement_noise``
@@ -85,6 +86,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+from phm.prognosis import lookup
 from simulator import crack
 from simulator.crack import CrackGrowthMaterial
 
@@ -438,6 +440,7 @@ class DamageTable:
         self.n_cells = int(n_cells)
         self.g_failure = float(g_nodes[-1]) if g_nodes.size else math.inf
         self.grows = g_nodes.size > 0
+        self.tables = lookup.TableSet([a_nodes], [g_nodes]) if self.grows else None  # for ``propagate``
 
     def damage(self, a_m) -> np.ndarray:
         """G(a) [reference cycles]; -inf below an arrest depth, G(a_failure) beyond it."""
@@ -461,8 +464,8 @@ def _blend(x0: np.ndarray, x1: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 class _TableStack:
-    """Damage tables of consecutive threshold nodes k0, k0 + 1, ..., concatenated with offsets
-    (depth + i D, damage + i G_D) so that one np.interp evaluates table i for every particle."""
+    """Damage tables of consecutive threshold nodes k0, k0 + 1, ..., concatenated
+    (``lookup.TableSet``: each node interpolated on its own table)."""
 
     def __init__(self, tables: Sequence[DamageTable], k0: int):
         self.k0 = int(k0)
@@ -475,26 +478,31 @@ class _TableStack:
             else:  # arrested up to the failure depth
                 rows.append((np.array([t.a_failure * (1 - 1e-12), t.a_failure]), np.array([0.0, 1.0]), t.a_failure,
                              True, 1.0))
+        self.tables = lookup.TableSet([r[0] for r in rows], [r[1] for r in rows])
         self.a_lo = np.array([r[2] for r in rows])
         self.arrest = np.array([r[3] for r in rows])
         self.g_failure = np.array([r[4] for r in rows])
-        self.a_off = 1.0  # m, far above any depth
-        self.g_off = 2.0 * float(self.g_failure.max()) + 1.0
-        self.a_nodes = np.concatenate([r[0] + i * self.a_off for i, r in enumerate(rows)])
-        self.g_nodes = np.concatenate([r[1] + i * self.g_off for i, r in enumerate(rows)])
 
     def covers(self, k: np.ndarray) -> bool:
         return bool(k.min() >= self.k0 and k.max() + 1 < self.k0 + self.n)
 
-    def damage(self, a: np.ndarray, i: np.ndarray) -> np.ndarray:
-        """G_i(a) (-inf below an arrest depth)."""
-        x = np.clip(a, self.a_lo[i], self.a_failure) + i * self.a_off
-        g = np.interp(x, self.a_nodes, self.g_nodes) - i * self.g_off
-        return np.where(self.arrest[i] & (a < self.a_lo[i]), -np.inf, g)
+    def levels(self, a: np.ndarray, i: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(G_i(a), remaining damage G_f,i - G_i(a)): -inf below an arrest depth, 0 at a_f."""
+        t = self.tables
+        return lookup.node_levels(a, i, t.start, t.a_nodes, t.g_nodes, *t.a_index, self.a_lo, self.arrest,
+                                  self.g_failure, self.a_failure)
 
     def depth(self, g: np.ndarray, i: np.ndarray) -> np.ndarray:
-        x = np.clip(g, 0.0, self.g_failure[i]) + i * self.g_off
-        return np.interp(x, self.g_nodes, self.a_nodes) - i * self.a_off
+        """G_i^-1(g), broadcasting g and i."""
+        g, i = np.broadcast_arrays(g, i)
+        t = self.tables
+        return lookup.node_depths(g.ravel(), i.ravel(), t.start, t.a_nodes, t.g_nodes, *t.g_index,
+                                  self.g_failure).reshape(g.shape)
+
+    def propagate(self, a: np.ndarray, dg: np.ndarray, i: np.ndarray, w: np.ndarray) -> tuple:
+        """``lookup.propagate_nodes``: one block between nodes i and i + 1 (weight w on i + 1)."""
+        return lookup.propagate_nodes(a, dg, i, w, *self.tables.arrays(), self.a_lo, self.arrest, self.g_failure,
+                                      self.a_failure)
 
 
 # --------------------------------------------------------------------------------------
@@ -517,6 +525,11 @@ class Propagation:
     failed: np.ndarray
     failure_fraction: np.ndarray
     damage_increment: np.ndarray
+
+    @classmethod
+    def of(cls, arrays: tuple, shape: tuple) -> "Propagation":
+        """From the flat (a_m, failed, failure_fraction, damage_increment) of ``lookup``."""
+        return cls(*(x.reshape(shape) for x in arrays))
 
 
 class CrackStateSpace:
@@ -777,11 +790,7 @@ class CrackStateSpace:
     def _threshold_levels(self, a, log_dk0, spectrum) -> tuple[_TableStack, np.ndarray, np.ndarray, list]:
         """Stack, nodes, weights and per node (G_j(a), remaining damage G_f,j - G_j(a))."""
         stack, i, w = self._stack(log_dk0, spectrum)
-        out = []
-        for j in (i, i + 1):
-            g0 = stack.damage(a, j)
-            out.append((g0, np.where(a >= stack.a_failure, 0.0, stack.g_failure[j] - g0)))
-        return stack, i, w, out
+        return stack, i, w, [stack.levels(a, j) for j in (i, i + 1)]
 
     # ----------------------------------------------------------------------------- process
 
@@ -817,44 +826,15 @@ class CrackStateSpace:
         a, th = a.copy(), th.copy()
         dg = self._damage_increment(th, cycles, spectrum, rng)
         if log_dk0 is not None:
-            return self._propagate_nodes(a, np.broadcast_to(np.asarray(log_dk0, dtype=float), a.shape), dg, spectrum)
+            stack, i, w = self._stack(np.broadcast_to(np.asarray(log_dk0, dtype=float), a.shape).ravel(), spectrum)
+            return Propagation.of(stack.propagate(a.ravel(), dg.ravel(), i, w), a.shape)
         table = self.damage_table(spectrum)
         if not table.grows:
             failed = a >= table.a_failure
             return Propagation(np.minimum(a, table.a_failure), failed,
                                np.where(failed, 0.0, np.nan), np.zeros_like(a))
-        g0 = table.damage(np.maximum(a, table.a_lo) if not table.arrest else a)
-        g1 = g0 + dg
-        already = a >= table.a_failure
-        failed = already | (g1 >= table.g_failure)
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            frac = np.where(already | ~(dg > 0.0), 0.0, np.clip((table.g_failure - g0) / dg, 0.0, 1.0))
-        frac = np.where(failed, frac, np.nan)
-        arrested = np.isneginf(g0)
-        g1 = np.where(arrested, 0.0, g1)
-        # np.interp is several times faster on (nearly) sorted queries: invert in G order
-        order = np.argsort(g1, axis=None, kind="stable")
-        a_new = np.empty(g1.size)
-        a_new[order] = table.depth(g1.ravel()[order])
-        a_new = a_new.reshape(g1.shape)
-        # no damage: exactly unchanged; a crack never shrinks (guards the table round trip)
-        a_new = np.where(arrested | ~(dg > 0.0), a, np.maximum(a_new, a))
-        a_new = np.where(failed, table.a_failure, a_new)
-        return Propagation(a_new, failed, frac, np.where(arrested, 0.0, dg))
-
-    def _propagate_nodes(self, a, q, dg, spectrum) -> Propagation:
-        stack, i, w, levels = self._threshold_levels(a, q, spectrum)
-        grows = dg > 0.0
-        depths = [np.where(np.isneginf(g0) | ~grows, a, np.maximum(stack.depth(g0 + dg, j), a))
-                  for j, (g0, _) in zip((i, i + 1), levels)]
-        rem = _blend(levels[0][1], levels[1][1], w)
-        already = a >= stack.a_failure
-        failed = already | (grows & (dg >= rem))
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            frac = np.where(already, 0.0, np.clip(rem / dg, 0.0, 1.0))
-        a_new = np.where(failed, stack.a_failure, np.minimum(_blend(depths[0], depths[1], w), stack.a_failure))
-        arrested = np.isinf(rem)
-        return Propagation(a_new, failed, np.where(failed, frac, np.nan), np.where(arrested, 0.0, dg))
+        return Propagation.of(lookup.propagate_table(a.ravel(), dg.ravel(), *table.tables.arrays(), table.a_lo,
+                                                     table.arrest, table.a_failure, table.g_failure), a.shape)
 
     def trajectory(self, a0_m, log10_c, cycles, spectrum: LoadSpectrum, log_dk0=None) -> tuple[np.ndarray, np.ndarray]:
         """Deterministic (depth, failed) of each start (a0, log10 C[, ln dK_0 ratio]) (arrays of
