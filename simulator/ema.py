@@ -213,13 +213,19 @@ def _fill_channels(kind, q, qd, wraps, i_d, i_q, vd, vq, f, t_load, flap_cmd, au
     cur[o + 15] = t_load
 
 
+# One compiled entry point per gearbox model, chosen in Python (``_EMA_KERNELS``), so a run
+# compiles only its own model's kernel (a run-time branch here would compile both: about
+# 70 s of a fresh install's first run); ``_ema_kernel_kind`` gets the kind as a literal.
 @numba.njit(cache=True)
-def _ema_kernel(kind, q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_block, n_ctrl, p, psi, minv, tab, e,
-                mode, pos_ref, speed_ff, speed_ref, iq_ref, force, out):
-    """``_ema_kernel_kind`` for a run-time gearbox model kind."""
-    if kind == FULL:
-        return _ema_kernel_kind(FULL, q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_block, n_ctrl, p, psi,
-                                minv, tab, e, mode, pos_ref, speed_ff, speed_ref, iq_ref, force, out)
+def _ema_kernel_full(q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_block, n_ctrl, p, psi, minv, tab, e,
+                     mode, pos_ref, speed_ff, speed_ref, iq_ref, force, out):
+    return _ema_kernel_kind(FULL, q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_block, n_ctrl, p, psi,
+                            minv, tab, e, mode, pos_ref, speed_ff, speed_ref, iq_ref, force, out)
+
+
+@numba.njit(cache=True)
+def _ema_kernel_quasi_static(q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_block, n_ctrl, p, psi, minv, tab,
+                             e, mode, pos_ref, speed_ff, speed_ref, iq_ref, force, out):
     return _ema_kernel_kind(QUASI_STATIC, q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_block, n_ctrl, p,
                             psi, minv, tab, e, mode, pos_ref, speed_ff, speed_ref, iq_ref, force, out)
 
@@ -330,6 +336,8 @@ def _ema_kernel_kind(kind, q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_
 # ---------------------------------------------------------------------------------------------
 # Python side
 # ---------------------------------------------------------------------------------------------
+
+_EMA_KERNELS = {FULL: _ema_kernel_full, QUASI_STATIC: _ema_kernel_quasi_static}
 
 
 @dataclass
@@ -470,7 +478,7 @@ def simulate_ema(actuator: ActuatorParameters, mission: MissionProfile, t_start_
     out = np.empty((n_blocks, n_ch))  # the kernel writes every block
     psi = np.asarray(gs.planet_angles_rad)
     mode_i = {"position": 0, "speed": 1, "current": 2}[mode]
-    _ema_kernel(model.kind, q0, qd0, wraps0, 0.0, iq0, ctrl0, dt, n_sub, spb, n_ctrl, p, psi, model.minv_for(case), tab, e,
+    _EMA_KERNELS[model.kind](q0, qd0, wraps0, 0.0, iq0, ctrl0, dt, n_sub, spb, n_ctrl, p, psi, model.minv_for(case), tab, e,
                 mode_i, pos_ref, speed_ff, speed_ref, iq_ref, force, out)
     if not np.all(np.isfinite(out)):
         raise FloatingPointError(f"actuator simulation diverged (mission {mission.name}, t {t_start_s} s)")

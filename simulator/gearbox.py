@@ -757,9 +757,21 @@ def _workspace(n, n_aux, n_pl):
 
 @numba.njit(cache=True)
 def _integrate(kind, q0, qd0, t0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out):
-    """``_integrate_kind`` for a run-time model kind."""
+    """``_integrate_kind`` for a run-time model kind (compiles both models: for the batch)."""
     if kind == FULL:
-        return _integrate_kind(FULL, q0, qd0, t0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out)
+        return _integrate_full(q0, qd0, t0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out)
+    return _integrate_quasi_static(q0, qd0, t0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out)
+
+
+# One compiled entry point per model, chosen in Python (``_INTEGRATORS``), so that a run compiles
+# only its own model's kernel; ``_integrate_kind`` gets the kind as a literal.
+@numba.njit(cache=True)
+def _integrate_full(q0, qd0, t0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out):
+    return _integrate_kind(FULL, q0, qd0, t0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out)
+
+
+@numba.njit(cache=True)
+def _integrate_quasi_static(q0, qd0, t0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out):
     return _integrate_kind(QUASI_STATIC, q0, qd0, t0, dt, n_blocks, steps_per_block, p, psi, minv, tab, out)
 
 
@@ -851,6 +863,7 @@ def _integrate_batch(kind, q0s, qd0s, t0, dt, n_blocks, steps_per_block, ps, psi
 
 #: Model fidelities (``GearboxModel(fidelity=...)``) and their kernel kinds.
 FIDELITIES = {"full": FULL, "quasi_static": QUASI_STATIC}
+_INTEGRATORS = {FULL: _integrate_full, QUASI_STATIC: _integrate_quasi_static}
 
 #: Coordinates of the quasi-static model among the full model's q = [theta_L, e_out, u_s,
 #: e_in, u_n]: theta_L, e_out and e_m = e_in + u_s / r_bs.
@@ -1348,8 +1361,8 @@ class GearboxModel:
         n_aux = n_channels(self.params.gear_set.n_planets)
         out = np.empty((n_blocks, n_aux))  # every block is written
         psi = np.asarray(self.params.gear_set.planet_angles_rad)
-        _integrate(self.kind, q0, qd0, _start_time_s(n_settle, sample_rate_hz, decimation), dt, n_blocks, spb, p, psi,
-                   self.minv_for(case), tab, out)
+        _INTEGRATORS[self.kind](q0, qd0, _start_time_s(n_settle, sample_rate_hz, decimation), dt, n_blocks, spb, p,
+                                psi, self.minv_for(case), tab, out)
         if not np.all(np.isfinite(out)):
             raise FloatingPointError(f"gearbox simulation diverged for {case} (step {dt:.3g} s)")
         return self._result(case, decimate_samples(out, decimation, steps_per_block=spb), sample_rate_hz,
@@ -1434,7 +1447,7 @@ def simulate_gearbox_batch(model: GearboxModel, cases: Sequence[GearboxCase], du
     else:
         for i in range(len(cases)):
             blocks = np.zeros((n_blocks, n_aux))
-            _integrate(model.kind, q0s[i], qd0s[i], t0, dt, n_blocks, spb, ps[i], psi, minv, tabs[i], blocks)
+            _INTEGRATORS[model.kind](q0s[i], qd0s[i], t0, dt, n_blocks, spb, ps[i], psi, minv, tabs[i], blocks)
             outs[i] = decimate_samples(blocks, decimation, steps_per_block=spb)
     return [model._result(c, outs[i], sample_rate_hz, n_settle, dt, vecs[i][4]) for i, c in enumerate(cases)]
 
