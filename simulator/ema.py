@@ -416,19 +416,14 @@ def simulate_ema(actuator: ActuatorParameters, mission: MissionProfile, t_start_
     rng = np.random.default_rng(seed)
 
     # time grid of control periods and the mission's signals on it
-    if step_s is not None and not (step_s > 0 and math.isfinite(step_s)):
-        raise ValueError(f"step_s: value {step_s!r} must be > 0")
-    dt_max = step_s if step_s is not None else min(model.max_stable_step_s(),
-                                                   model.in_band_omega_dt / (math.pi * sample_rate_hz))
-    spb = max(1, int(math.ceil(1.0 / (dec * sample_rate_hz * dt_max) - 1e-9)))
-    dt = 1.0 / (dec * sample_rate_hz * spb)
+    dt, spb = model.step_layout(sample_rate_hz, dec, step_s)
     n_sub = spb * blocks_per_ctrl
     n_settle = int(math.ceil(settle_s * sample_rate_hz))
     n_out = int(round(duration_s * sample_rate_hz))
     n_ctrl = int(round((n_out + n_settle) * dec / blocks_per_ctrl))
-    # output sample k averages the blocks around step (n_settle + k) dec spb: starting the
-    # mission's clock half a block early centres it on t_start_s + k / sample_rate_hz
-    t_ctrl = t_start_s - (n_settle + 0.5 / dec) / sample_rate_hz + np.arange(n_ctrl) / f_ctrl
+    # the mission's clock starts the settle time and half a block early (G.start_time_s), so
+    # that output sample k is centred on t_start_s + k / sample_rate_hz
+    t_ctrl = t_start_s + G.start_time_s(n_settle, sample_rate_hz, dec) + np.arange(n_ctrl) / f_ctrl
     t_mission = np.clip(t_ctrl, mission.start_s, mission.end_s)
     flap_cmd = mission.position_command_rad(t_mission)
     flap_rate = mission.rate_command_rad_per_s(t_mission)
@@ -478,8 +473,8 @@ def simulate_ema(actuator: ActuatorParameters, mission: MissionProfile, t_start_
     out = np.empty((n_blocks, n_ch))  # the kernel writes every block
     psi = np.asarray(gs.planet_angles_rad)
     mode_i = {"position": 0, "speed": 1, "current": 2}[mode]
-    _EMA_KERNELS[model.kind](q0, qd0, wraps0, 0.0, iq0, ctrl0, dt, n_sub, spb, n_ctrl, p, psi, model.minv_for(case), tab, e,
-                mode_i, pos_ref, speed_ff, speed_ref, iq_ref, force, out)
+    _EMA_KERNELS[model.kind](q0, qd0, wraps0, 0.0, iq0, ctrl0, dt, n_sub, spb, n_ctrl, p, psi, model.minv_for(case),
+                             tab, e, mode_i, pos_ref, speed_ff, speed_ref, iq_ref, force, out)
     if not np.all(np.isfinite(out)):
         raise FloatingPointError(f"actuator simulation diverged (mission {mission.name}, t {t_start_s} s)")
     names = G.CHANNELS + G._planet_channels(n_pl) + EMA_CHANNELS

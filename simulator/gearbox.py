@@ -1327,14 +1327,22 @@ class GearboxModel:
             raise ValueError(f"sample_rate_hz: value {sample_rate_hz!r} must be > 0")
         if settle_s < 0:
             raise ValueError(f"settle_s: value {settle_s!r} must be >= 0")
-        if step_s is None:
-            step_s = min(self.max_stable_step_s(), self.in_band_omega_dt / (math.pi * sample_rate_hz))
         decimation = self.decimation
-        steps_per_block = max(1, int(math.ceil(1.0 / (decimation * sample_rate_hz * step_s) - 1e-9)))
-        dt = 1.0 / (sample_rate_hz * decimation * steps_per_block)
+        dt, steps_per_block = self.step_layout(sample_rate_hz, decimation, step_s)
         n_out = int(round(duration_s * sample_rate_hz))
         n_settle = int(math.ceil(settle_s * sample_rate_hz))
         return dt, steps_per_block, decimation, (n_out + n_settle) * decimation, n_settle
+
+    def step_layout(self, sample_rate_hz: float, decimation: int, step_s: float | None = None) -> tuple[float, int]:
+        """(solver step, steps per block) for blocks at ``decimation`` x ``sample_rate_hz``: the
+        largest step within ``step_s`` (default: omega_max dt <= OMEGA_DT / QS_OMEGA_DT and
+        2 pi (f_out / 2) dt <= ``in_band_omega_dt``) that fits an integer number of steps per block."""
+        if step_s is None:
+            step_s = min(self.max_stable_step_s(), self.in_band_omega_dt / (math.pi * sample_rate_hz))
+        elif not (step_s > 0 and math.isfinite(step_s)):
+            raise ValueError(f"step_s: value {step_s!r} must be > 0")
+        steps_per_block = max(1, int(math.ceil(1.0 / (decimation * sample_rate_hz * step_s) - 1e-9)))
+        return 1.0 / (sample_rate_hz * decimation * steps_per_block), steps_per_block
 
     def _result(self, case, decimated, sample_rate_hz, n_settle, dt, info) -> GearboxResult:
         names = CHANNELS + _planet_channels(self.params.gear_set.n_planets)
@@ -1361,7 +1369,7 @@ class GearboxModel:
         n_aux = n_channels(self.params.gear_set.n_planets)
         out = np.empty((n_blocks, n_aux))  # every block is written
         psi = np.asarray(self.params.gear_set.planet_angles_rad)
-        _INTEGRATORS[self.kind](q0, qd0, _start_time_s(n_settle, sample_rate_hz, decimation), dt, n_blocks, spb, p,
+        _INTEGRATORS[self.kind](q0, qd0, start_time_s(n_settle, sample_rate_hz, decimation), dt, n_blocks, spb, p,
                                 psi, self.minv_for(case), tab, out)
         if not np.all(np.isfinite(out)):
             raise FloatingPointError(f"gearbox simulation diverged for {case} (step {dt:.3g} s)")
@@ -1402,7 +1410,7 @@ class GearboxModel:
         return kin + pot
 
 
-def _start_time_s(n_settle: int, sample_rate_hz: float, decimation: int) -> float:
+def start_time_s(n_settle: int, sample_rate_hz: float, decimation: int) -> float:
     """Time of the first step such that output sample k, the decimated average of the block
     that starts at (n_settle + k) / f_out on the step grid, is centred on k / f_out: the
     settle time and half a block before zero."""
@@ -1440,7 +1448,7 @@ def simulate_gearbox_batch(model: GearboxModel, cases: Sequence[GearboxCase], du
     outs = np.zeros((len(cases), n_aux, n_samples))
     psi = np.asarray(model.params.gear_set.planet_angles_rad)
     minv = model.minv_for(cases[0])
-    t0 = _start_time_s(n_settle, sample_rate_hz, decimation)
+    t0 = start_time_s(n_settle, sample_rate_hz, decimation)
     if parallel:
         _integrate_batch(model.kind, q0s, qd0s, t0, dt, n_blocks, spb, ps, psi, minv, tabs,
                          block_decimation_filter(decimation, spb), decimation, outs)
