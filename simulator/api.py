@@ -26,7 +26,7 @@ from simulator.ema import DEFAULT_FIDELITY, ActuatorParameters, actuator_gearbox
 from simulator.missions import mission as load_mission_by_name
 from simulator.sensors import Measurement, SensorSuite, draw_units, ema_sensors, measure_all
 
-__all__ = ["Scenario", "Recording", "simulate", "package_version"]
+__all__ = ["Scenario", "Recording", "simulate", "gear_train_of", "package_version"]
 
 #: Default ratio of the simulation's output rate to the dataset rate (the sensors' internal
 #: rate): the anti-alias filters, resolver loop and ADC sampling run at this multiple.
@@ -90,6 +90,9 @@ class Recording:
     conditions: dict[str, Any]
     labels: dict[str, Any]
     provenance: dict[str, Any]
+    gear_train: dict[str, Any]
+    """The planetary stage as the features need it (tooth counts, planets, which member is
+    fixed, input and output, the motor's pole pairs): see :func:`gear_train_of`."""
 
     @property
     def n_samples(self) -> int:
@@ -181,7 +184,18 @@ def simulate(scenario: Scenario, actuator: ActuatorParameters | None = None, sen
         "simulation_rate_hz": over * fs,
         "fidelity": scenario.fidelity,
     }
-    return Recording(fs, scenario.t_start_s, meas, truth_dict, conditions, labels, provenance)
+    return Recording(fs, scenario.t_start_s, meas, truth_dict, conditions, labels, provenance,
+                     gear_train_of(actuator))
+
+
+def gear_train_of(actuator: ActuatorParameters) -> dict[str, Any]:
+    """The gear-train record of a recording (the ``phm.gear_train`` metadata of
+    docs/dataset-format.md): the stage's tooth counts and planets, the fixed ring, sun input,
+    carrier output, and the motor's pole pairs (the electrical frequency of the currents)."""
+    gs = actuator.gearbox.gear_set
+    return {"sun_teeth": int(gs.sun_teeth), "planet_teeth": int(gs.planet_teeth), "ring_teeth": int(gs.ring_teeth),
+            "n_planets": int(gs.n_planets), "fixed_member": "ring", "input_member": "sun",
+            "output_member": "carrier", "pole_pairs": int(actuator.motor.pole_pairs)}
 
 
 def _phase_name(prof, t_s: float) -> str:
