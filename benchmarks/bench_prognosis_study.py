@@ -1,6 +1,6 @@
 """Prognosis study: how good must a depth observation be for the alpha-lambda target?
 
-Simulated fleet (``phm.prognosis.fleet.simulate_fleet``: the calibrated ema life scenario, unit
+Simulated fleet (``phm.studies.fleet.simulate_fleet``: the calibrated ema life scenario, unit
 k with the life seed of unit k of a run-to-failure recipe) observed synthetically with
 Gaussian depth noise sigma every K flights, or at the run-to-failure recipe's nine life
 fractions (``--recipe``); each configuration filtered by the particle filter, the UKF and the
@@ -22,7 +22,8 @@ import json
 import time
 from pathlib import Path
 
-from phm.prognosis.fleet import FleetObservations, design_spectrum, evaluate_fleet, run_filters, simulate_fleet
+from phm.prognosis.metrics import evaluate_fleet
+from phm.studies.fleet import FleetObservations, design_spectrum, run_filters, simulate_fleet
 
 #: The run-to-failure recipe's snapshot schedule (datasets/run-to-failure.toml, life_fractions).
 RECIPE_LIFE_FRACTIONS = (0.0, 0.2, 0.4, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95)

@@ -33,24 +33,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+from phm.steps import STEP_KINDS, register_step
+
 __all__ = ["Step", "Pipeline", "load_pipeline", "run_pipeline", "STEP_KINDS", "register_step"]
-
-#: kind -> (function(step, inputs: dict[name, dict], out_dir: Path) -> dict of outputs,
-#:          allowed setting keys, keys naming input steps, keys naming files)
-STEP_KINDS: dict[str, tuple[Callable, set[str], set[str], set[str]]] = {}
-
-
-def register_step(kind: str, settings: set[str], input_keys: set[str] = frozenset({"input"}),
-                  file_keys: set[str] = frozenset()):
-    """Decorator adding a step kind (its allowed keys besides name/kind, which of them name
-    other steps and which name files whose content is part of the cache key)."""
-
-    def deco(fn):
-        STEP_KINDS[kind] = (fn, set(settings) | set(input_keys) | set(file_keys), set(input_keys), set(file_keys))
-        return fn
-
-    return deco
-
 
 @dataclass
 class Step:
@@ -75,14 +60,9 @@ def _fail(path: Path, where: str, message: str):
     raise ValueError(f"{path}: {where}: {message}")
 
 
-def _builtin_steps() -> None:
-    import phm.steps  # noqa: F401  (registers the library's step kinds)
-
-
 def load_pipeline(path: str | Path) -> Pipeline:
     """Parse and validate a pipeline file: unknown keys or step kinds, missing files, references
     to unknown steps and cycles are errors that name the file, the key and the fix."""
-    _builtin_steps()
     path = Path(path)
     if not path.exists():
         raise ValueError(f"{path}: pipeline file not found")

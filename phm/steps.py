@@ -1,23 +1,46 @@
-"""The step kinds of ``phm.pipeline``: thin adapters from a step's settings to the library."""
+"""The step kinds of ``phm.pipeline``: thin adapters from a step's settings to the library and
+the studies (``register_step`` adds one)."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+from typing import Callable
 
-from phm.pipeline import register_step
+from phm.data.generate import generate
+from phm.diagnosis import TrainedModel, evaluate, held_out_conditions, split_by_group, train
+from phm.features.dataset import dataset_features, read_feature_table, write_feature_table
+from phm.report.evaluation import write_evaluation_report
+from phm.report.html import HtmlReport
+from phm.studies.rul import run_rul
+
+
+__all__ = ["STEP_KINDS", "register_step"]
+
+#: kind -> (function(step, inputs: dict[name, dict], out_dir: Path) -> dict of outputs,
+#:          allowed setting keys, keys naming input steps, keys naming files)
+STEP_KINDS: dict[str, tuple[Callable, set[str], set[str], set[str]]] = {}
+
+
+def register_step(kind: str, settings: set[str], input_keys: set[str] = frozenset({"input"}),
+                  file_keys: set[str] = frozenset()):
+    """Decorator adding a step kind (its allowed keys besides name/kind, which of them name
+    other steps and which name files whose content is part of the cache key)."""
+
+    def deco(fn):
+        STEP_KINDS[kind] = (fn, set(settings) | set(input_keys) | set(file_keys), set(input_keys), set(file_keys))
+        return fn
+
+    return deco
 
 
 def _table(path: str):
-    from phm.features.dataset import read_feature_table
-
     return read_feature_table(path)
 
 
 @register_step("generate", {"workers", "scheduler"}, input_keys=set(), file_keys={"recipe"})
 def generate_step(step, inputs, out: Path) -> dict:
     """Generate (or complete) the recipe's dataset in the step's folder."""
-    from phm.data.generate import generate
-
     s = step.settings
     summary = generate(step.files["recipe"], out / "dataset", workers=s.get("workers"), scheduler=s.get("scheduler"))
     if summary["failed"]:
@@ -35,8 +58,6 @@ def table_step(step, inputs, out: Path) -> dict:
 @register_step("features", {"window_s", "overlap", "channels", "families"})
 def features_step(step, inputs, out: Path) -> dict:
     """The feature table of the input dataset (one row per window)."""
-    from phm.features.dataset import dataset_features, write_feature_table
-
     s = step.settings
     extra = {k: tuple(s[k]) for k in ("channels", "families") if k in s}
     table = dataset_features(inputs["input"]["dataset"], window_s=s.get("window_s"), overlap=s.get("overlap", 0.0),
@@ -51,8 +72,6 @@ def rul_step(step, inputs, out: Path) -> dict:
     """Run-to-failure units — simulated lives (``source = "simulate"``) or the run-to-failure
     dataset of an ``input`` generate step, with depth estimates from a ``depth_model`` train
     step — through the NASGRO-based filter, the prognostic metrics and the RUL reports."""
-    from phm.prognosis.cli import run_rul
-
     s = step.settings
     kw = {k: s[k] for k in ("units", "seed", "measurement_sigma_m", "particles", "observe_every") if k in s}
     if "depth_model" in inputs:
@@ -66,10 +85,6 @@ def rul_step(step, inputs, out: Path) -> dict:
 @register_step("report", {"title"}, input_keys={"evaluation", "rul"})
 def report_step(step, inputs, out: Path) -> dict:
     """An index page linking the pipeline's reports, with their headline numbers."""
-    import os
-
-    from phm.report.html import HtmlReport
-
     rep = HtmlReport(step.settings.get("title", "Pipeline reports"))
     rows = []
     for key, label in (("evaluation", "Detector evaluation"), ("rul", "Remaining useful life")):
@@ -89,8 +104,6 @@ def report_step(step, inputs, out: Path) -> dict:
 @register_step("split", {"by", "test_fraction", "seed", "held_out_column", "held_out_values"})
 def split_step(step, inputs, out: Path) -> dict:
     """Train/test split of a feature table by recording (or unit), or by held-out conditions."""
-    from phm.diagnosis import held_out_conditions, split_by_group
-
     s = step.settings
     table = _table(inputs["input"]["table"])
     if "held_out_column" in s:
@@ -105,8 +118,6 @@ def split_step(step, inputs, out: Path) -> dict:
 
 @register_step("train", {"task", "model", "target_false_alarm_rate"})
 def train_step(step, inputs, out: Path) -> dict:
-    from phm.diagnosis import train
-
     s = step.settings
     src = inputs["input"]
     table = _table(src.get("train_table", src.get("table")))
@@ -119,9 +130,6 @@ def train_step(step, inputs, out: Path) -> dict:
 @register_step("evaluate", {"table"}, input_keys={"input"})
 def evaluate_step(step, inputs, out: Path) -> dict:
     """Evaluate the input model on its held-out table (or ``table``) and write the report."""
-    from phm.diagnosis import TrainedModel, evaluate
-    from phm.report.evaluation import write_evaluation_report
-
     src = inputs["input"]
     model = TrainedModel.load(src["model"])
     result = evaluate(model, _table(step.settings.get("table", src["test_table"])))

@@ -13,7 +13,7 @@ import pytest
 
 from phm.data import Dataset, read_recording, verify_dataset
 from phm.data import generate as G
-from phm.data.cli import add_dataset_commands
+from phm.cli.dataset import add_dataset_commands
 from phm.data.recipe import derive_seed, load_recipe, recipe_from_dict
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -339,7 +339,7 @@ def test_commands_mounted_on_a_parser(tiny_recipe, copy_of, capsys, tmp_path):
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "phm.data.cli", *args], capture_output=True, text=True, cwd=ROOT)
+    return subprocess.run([sys.executable, "-m", "phm.cli", *args], capture_output=True, text=True, cwd=ROOT)
 
 
 def test_cli_subprocess(tiny_recipe, copy_of, tmp_path):
@@ -385,7 +385,7 @@ def test_killed_generation_resumes_to_the_same_bytes(tiny_recipe, serial_run, tm
     import time
 
     out = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "phm.data.cli", "dataset", "generate", str(tiny_recipe), "-o",
+    proc = subprocess.Popen([sys.executable, "-m", "phm.cli", "dataset", "generate", str(tiny_recipe), "-o",
                              str(out), "--workers", "1", "--no-progress"], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:

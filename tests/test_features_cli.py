@@ -76,7 +76,7 @@ def fresh_copy(dataset_dir, tmp_path) -> Path:
 
 
 def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "phm.features.cli", *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "phm.cli", *map(str, args)], capture_output=True,
                           text=True, cwd=cwd or ROOT, timeout=120)
 
 

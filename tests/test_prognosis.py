@@ -933,7 +933,7 @@ def test_averaged_inspections_calibrate_the_sigma_of_the_mean():
     0.2 / 2 = 0.1 mm as for independent errors); chi-square 99 % band for 48 means."""
     import pandas as pd
 
-    from phm.prognosis.fleet import FleetObservations, run_filters
+    from phm.studies.fleet import FleetObservations, run_filters
 
     rng = np.random.default_rng(5)
     obs = FleetObservations(pd.DataFrame(_inspection_table(rng, n_units=6, n_insp=8)), depth_source="depth_model")
@@ -955,7 +955,7 @@ def test_averaged_known_noise_is_the_same_posterior():
     posterior (GridPosterior) is the same."""
     import pandas as pd
 
-    from phm.prognosis.fleet import FleetObservations
+    from phm.studies.fleet import FleetObservations
     from phm.prognosis.oracle import GridPosterior
 
     rng = np.random.default_rng(2)

@@ -28,7 +28,7 @@ FAST = ["--units", str(N_UNITS), "--observe-every", "10", "--particles", "200", 
 
 
 def _cmd(*args):
-    return [sys.executable, "-m", "phm.prognosis.cli", "rul", *args]
+    return [sys.executable, "-m", "phm.cli", "rul", *args]
 
 
 def _env():
@@ -118,7 +118,7 @@ def test_fleet_json_beside_the_report(run):
 
 def test_readable_output(run):
     """Without --json the same numbers as readable lines (the formatter the command prints)."""
-    from phm.prognosis.cli import _lines
+    from phm.cli.rul import summary_lines as _lines
 
     _, _, s, _ = run
     text = "\n".join(_lines(s))
@@ -284,7 +284,7 @@ def test_bad_input_exits_2_naming_the_option(args, option, tmp_path):
 @pytest.mark.parametrize("args, option", BAD)
 def test_bad_input_main_returns_2(args, option, tmp_path, capsys):
     """The same checks through ``main(argv)`` (in this process: no start-up cost per case)."""
-    from phm.prognosis.cli import main
+    from phm.cli import main
 
     assert main(["rul", *args, "--output", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
@@ -305,11 +305,12 @@ def test_output_that_is_a_file_exits_2(tmp_path):
 
 
 def test_a_failure_of_the_run_exits_1(tmp_path, capsys, monkeypatch):
-    import phm.prognosis.cli as cli
+    import phm.cli.rul as rul_cli
+    from phm.cli import main
 
     def broken(*args, **kwargs):
         raise FloatingPointError("filter diverged")
 
-    monkeypatch.setattr(cli, "run_rul", broken)
-    assert cli.main(["rul", "simulate", "--output", str(tmp_path)]) == 1
+    monkeypatch.setattr(rul_cli, "run_rul", broken)
+    assert main(["rul", "simulate", "--output", str(tmp_path)]) == 1
     assert "filter diverged" in capsys.readouterr().err

@@ -17,12 +17,13 @@ test-bench data.
 
 from phm.diagnosis.evaluate import (EvaluationResult, evaluate, false_alarm_upper_bound, held_out_conditions, pod_hit_miss,
                                    split_by_group)
-from phm.diagnosis.models import TASKS, TrainedModel, feature_columns, make_pipeline, train
+from phm.diagnosis.models import TASKS, TrainedModel, feature_columns, make_pipeline, select_feature_columns, train
 
 __all__ = [
     "TASKS",
     "TrainedModel",
     "feature_columns",
+    "select_feature_columns",
     "make_pipeline",
     "train",
     "EvaluationResult",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+from fnmatch import fnmatch
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -18,7 +19,9 @@ from sklearn.model_selection import GroupKFold
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 
-__all__ = ["TASKS", "MODELS", "TrainedModel", "feature_columns", "targets", "make_pipeline", "train",
+from phm.errors import fail
+
+__all__ = ["TASKS", "MODELS", "TrainedModel", "feature_columns", "select_feature_columns", "targets", "make_pipeline", "train",
            "table_hash", "DEFAULT_SEVERITY_BANDS_M"]
 
 TASKS = ("detection", "severity", "depth")
@@ -36,6 +39,16 @@ def feature_columns(table: pd.DataFrame) -> list[str]:
     """Numeric columns that are neither labels, conditions, truth, metadata nor identifiers."""
     return [c for c in table.columns
             if not c.startswith(META_PREFIXES) and c not in ID_COLUMNS and pd.api.types.is_numeric_dtype(table[c])]
+
+
+def select_feature_columns(table: pd.DataFrame, patterns) -> pd.DataFrame:
+    """The table with only the feature columns (``<channel>__<feature>__<unit>``) that match
+    one of the shell ``patterns`` (``fnmatch``, e.g. ``'*_snr__1'``); the other columns kept."""
+    patterns = list(patterns)
+    picked = [c for c in table.columns if "__" in c and any(fnmatch(c, pat) for pat in patterns)]
+    if not picked:
+        fail("select_feature_columns.patterns", patterns, "matches no feature column ('<channel>__<feature>__<unit>')")
+    return table[[c for c in table.columns if "__" not in c] + picked]
 
 
 def _depth(table: pd.DataFrame) -> np.ndarray:

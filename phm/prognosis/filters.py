@@ -62,6 +62,8 @@ import scipy.linalg
 from filterpy.kalman import MerweScaledSigmaPoints
 from filterpy.kalman import UnscentedKalmanFilter as _FilterpyUKF
 
+from phm.errors import fail
+
 from phm.prognosis.model import CrackPrior, CrackStateSpace, LoadSpectrum
 
 __all__ = [
@@ -79,10 +81,6 @@ __all__ = [
 UNITS = ("cycles", "flights", "flight_hours")
 _ALIASES = {"cycle": "cycles", "cycles": "cycles", "flight": "flights", "flights": "flights",
             "flight_hours": "flight_hours", "fh": "flight_hours", "hours": "flight_hours", "h": "flight_hours"}
-
-
-def _fail(name: str, value, rule: str):
-    raise ValueError(f"{name}: value {value!r} {rule}")
 
 
 # --------------------------------------------------------------------------------------
@@ -105,18 +103,18 @@ class RulDistribution:
                  flight_hours_per_flight: float = 1.0, time_cycles: float = 0.0):
         x = np.asarray(samples_cycles, dtype=float).ravel()
         if x.size == 0:
-            _fail("samples_cycles", samples_cycles, "must hold at least one sample")
+            fail("samples_cycles", samples_cycles, "must hold at least one sample")
         if np.any(np.isnan(x)) or np.any(x < 0.0):
-            _fail("samples_cycles", samples_cycles, "must be >= 0 (inf allowed, NaN not)")
+            fail("samples_cycles", samples_cycles, "must be >= 0 (inf allowed, NaN not)")
         if weights is None:
             w = np.full(x.size, 1.0 / x.size)
         else:
             w = np.asarray(weights, dtype=float).ravel()
             if w.shape != x.shape or not np.all(np.isfinite(w)) or np.any(w < 0.0) or not w.sum() > 0.0:
-                _fail("weights", weights, "must be finite, >= 0, one per sample, not all 0")
+                fail("weights", weights, "must be finite, >= 0, one per sample, not all 0")
             w = w / w.sum()
         if not (cycles_per_flight > 0.0 and flight_hours_per_flight > 0.0):
-            _fail("cycles_per_flight", (cycles_per_flight, flight_hours_per_flight), "and hours must be > 0")
+            fail("cycles_per_flight", (cycles_per_flight, flight_hours_per_flight), "and hours must be > 0")
         order = np.argsort(x, kind="stable")
         self._x = x[order]
         self._w = w[order]
@@ -130,7 +128,7 @@ class RulDistribution:
     def _factor(self, unit: str) -> float:
         u = _ALIASES.get(unit)
         if u is None:
-            _fail("unit", unit, f"must be one of {UNITS}")
+            fail("unit", unit, f"must be one of {UNITS}")
         if u == "cycles":
             return 1.0
         if u == "flights":
@@ -170,7 +168,7 @@ class RulDistribution:
         """Weighted quantile(s) for q in [0, 1] (inf if q falls in the infinite-RUL mass)."""
         qa = np.asarray(q, dtype=float)
         if np.any(~((qa >= 0.0) & (qa <= 1.0))):
-            _fail("q", q, "must be in [0, 1]")
+            fail("q", q, "must be in [0, 1]")
         fin = np.isfinite(self._x)
         xf, pf = self._x[fin], self._pos[fin]
         if xf.size == 0:
@@ -188,7 +186,7 @@ class RulDistribution:
     def interval(self, level: float = 0.9, unit: str = "cycles") -> tuple[float, float]:
         """Central credible interval holding ``level`` of the probability."""
         if not 0.0 < level < 1.0:
-            _fail("level", level, "must be in (0, 1)")
+            fail("level", level, "must be in (0, 1)")
         lo, hi = self.quantile([0.5 - 0.5 * level, 0.5 + 0.5 * level], unit)
         return float(lo), float(hi)
 
@@ -229,7 +227,7 @@ class RulDistribution:
 def _normalised(weights) -> np.ndarray:
     w = np.asarray(weights, dtype=float).ravel()
     if w.size == 0 or not np.all(np.isfinite(w)) or np.any(w < 0.0) or not w.sum() > 0.0:
-        _fail("weights", weights, "must be finite, >= 0 and not all 0")
+        fail("weights", weights, "must be finite, >= 0 and not all 0")
     return w / w.sum()
 
 
@@ -274,7 +272,7 @@ def effective_sample_size(weights) -> float:
 
 def _check_cycles(cycles) -> float:
     if isinstance(cycles, bool) or not np.isscalar(cycles) or not np.isfinite(cycles) or cycles < 0.0:
-        _fail("cycles_since_last", cycles, "must be a finite number of cycles >= 0")
+        fail("cycles_since_last", cycles, "must be a finite number of cycles >= 0")
     return float(cycles)
 
 
@@ -283,9 +281,9 @@ class RulEstimator(ABC):
 
     def __init__(self, model: CrackStateSpace, spectrum: LoadSpectrum | None):
         if not isinstance(model, CrackStateSpace):
-            _fail("model", model, "must be a CrackStateSpace")
+            fail("model", model, "must be a CrackStateSpace")
         if spectrum is not None and not isinstance(spectrum, LoadSpectrum):
-            _fail("spectrum", spectrum, "must be a LoadSpectrum")
+            fail("spectrum", spectrum, "must be a LoadSpectrum")
         self.model = model
         self.spectrum = spectrum
         self.time_cycles = 0.0
@@ -297,12 +295,12 @@ class RulEstimator(ABC):
         """The spectrum to use (``store``: it becomes the default of later calls)."""
         if spectrum is not None:
             if not isinstance(spectrum, LoadSpectrum):
-                _fail("spectrum", spectrum, "must be a LoadSpectrum")
+                fail("spectrum", spectrum, "must be a LoadSpectrum")
             if store:
                 self.spectrum = spectrum
             return spectrum
         if self.spectrum is None and need:
-            _fail("spectrum", None, "is needed: pass the load spectrum of the flights flown (no default set)")
+            fail("spectrum", None, "is needed: pass the load spectrum of the flights flown (no default set)")
         return self.spectrum
 
     def _check_observation(self, observation) -> float | None:
@@ -392,15 +390,15 @@ class ParticleFilter(RulEstimator):
                  condition_on_survival: bool = True):
         super().__init__(model, spectrum)
         if not isinstance(prior, CrackPrior):
-            _fail("prior", prior, "must be a CrackPrior")
+            fail("prior", prior, "must be a CrackPrior")
         if not (isinstance(n_particles, (int, np.integer)) and n_particles >= 2):
-            _fail("n_particles", n_particles, "must be an integer >= 2")
+            fail("n_particles", n_particles, "must be an integer >= 2")
         if resampling not in _RESAMPLERS:
-            _fail("resampling", resampling, f"must be one of {sorted(_RESAMPLERS)}")
+            fail("resampling", resampling, f"must be one of {sorted(_RESAMPLERS)}")
         if not 0.0 < ess_threshold <= 1.0:
-            _fail("ess_threshold", ess_threshold, "must be in (0, 1]")
+            fail("ess_threshold", ess_threshold, "must be in (0, 1]")
         if not 0.0 < liu_west_discount <= 1.0:
-            _fail("liu_west_discount", liu_west_discount, "must be in (0, 1]")
+            fail("liu_west_discount", liu_west_discount, "must be in (0, 1]")
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         self.n_particles = int(n_particles)
         self.resampling = resampling
@@ -541,17 +539,17 @@ class CrackUKF(RulEstimator):
                  n_rul_samples: int = 2000, seed=None):
         super().__init__(model, spectrum)
         if not isinstance(prior, CrackPrior):
-            _fail("prior", prior, "must be a CrackPrior")
+            fail("prior", prior, "must be a CrackPrior")
         n = 2
         kappa = 3.0 - n if kappa is None else float(kappa)
         if not (alpha > 0.0 and math.isfinite(alpha)):
-            _fail("alpha", alpha, "must be > 0")
+            fail("alpha", alpha, "must be > 0")
         if not n + (alpha**2 * (n + kappa) - n) > 0.0:
-            _fail("kappa", kappa, "gives alpha^2 (n + kappa) <= 0: no sigma-point spread")
+            fail("kappa", kappa, "gives alpha^2 (n + kappa) <= 0: no sigma-point spread")
         if not (log10_c_walk_sd >= 0.0 and math.isfinite(log10_c_walk_sd)):
-            _fail("log10_c_walk_sd", log10_c_walk_sd, "must be >= 0")
+            fail("log10_c_walk_sd", log10_c_walk_sd, "must be >= 0")
         if not (isinstance(n_rul_samples, (int, np.integer)) and n_rul_samples >= 2):
-            _fail("n_rul_samples", n_rul_samples, "must be an integer >= 2")
+            fail("n_rul_samples", n_rul_samples, "must be an integer >= 2")
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         self.min_eigenvalue = float(min_eigenvalue)
         self.log10_c_walk_sd = float(log10_c_walk_sd)

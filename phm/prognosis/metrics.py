@@ -71,6 +71,8 @@ from typing import Sequence
 
 import numpy as np
 
+from phm.errors import fail
+
 from phm.prognosis.filters import RulDistribution
 
 __all__ = [
@@ -91,6 +93,7 @@ __all__ = [
     "evaluate_unit",
     "evaluate_units",
     "rul_summary",
+    "evaluate_fleet",
 ]
 
 #: Keys of ``rul_summary`` (stable; the ``phm rul --json`` output).
@@ -115,10 +118,6 @@ SUMMARY_KEYS = {
 }
 
 
-def _fail(name: str, value, rule: str):
-    raise ValueError(f"{name}: value {value!r} {rule}")
-
-
 # --------------------------------------------------------------------------------------
 # Inputs
 # --------------------------------------------------------------------------------------
@@ -141,20 +140,20 @@ class _Prepared:
         r = np.asarray(true_rul, dtype=float).ravel()
         preds = list(predictions)  # a 2-D array of samples gives one row per time
         if t.size == 0:
-            _fail("times", times, "must hold at least one prediction time")
+            fail("times", times, "must hold at least one prediction time")
         if r.shape != t.shape or len(preds) != t.size:
-            _fail("true_rul", true_rul, f"and predictions must have one entry per time ({t.size})")
+            fail("true_rul", true_rul, f"and predictions must have one entry per time ({t.size})")
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(r))):
-            _fail("times", times, "and true_rul must be finite")
+            fail("times", times, "and true_rul must be finite")
         if np.any(np.diff(t) <= 0.0):
-            _fail("times", times, "must be strictly increasing")
+            fail("times", times, "must be strictly increasing")
         eol = t + r
         t_eol = float(np.median(eol))
         if np.max(np.abs(eol - t_eol)) > rtol * max(abs(t_eol), 1.0):
-            _fail("true_rul", true_rul, "must equal t_EoL - t at every time (one end of life; same unit as times)")
+            fail("true_rul", true_rul, "must equal t_EoL - t at every time (one end of life; same unit as times)")
         keep = r > 0.0
         if not keep.any():
-            _fail("true_rul", true_rul, "has no prediction before the end of life")
+            fail("true_rul", true_rul, "has no prediction before the end of life")
         self.t = t[keep]
         self.r = r[keep]
         self.t_eol = t_eol
@@ -184,14 +183,14 @@ class _Prepared:
 
 def _check_alpha_beta(alpha: float, beta: float) -> None:
     if not 0.0 < alpha < 1.0:
-        _fail("alpha", alpha, "must be in (0, 1)")
+        fail("alpha", alpha, "must be in (0, 1)")
     if not 0.0 < beta <= 1.0:
-        _fail("beta", beta, "must be in (0, 1]")
+        fail("beta", beta, "must be in (0, 1]")
 
 
 def _check_lambda(lam: float) -> None:
     if not 0.0 <= lam <= 1.0:
-        _fail("lam", lam, "must be in [0, 1]")
+        fail("lam", lam, "must be in [0, 1]")
 
 
 def lambda_fractions(times, t_eol: float) -> np.ndarray:
@@ -211,17 +210,17 @@ def _central(dist: RulDistribution, is_rd: bool, estimator: str, unit: str) -> f
         return dist.median(u)
     if estimator == "mean":
         return dist.mean(u)
-    _fail("estimator", estimator, "must be 'median' or 'mean'")
+    fail("estimator", estimator, "must be 'median' or 'mean'")
 
 
 def relative_accuracy(true_rul, predictions, estimator: str = "median", unit: str = "cycles") -> np.ndarray:
     """RA_i = 1 - |r*_i - c(pi_i)| / r*_i at each prediction (r*_i > 0 required)."""
     r = np.asarray(true_rul, dtype=float).ravel()
     if r.size == 0 or np.any(~(r > 0.0)) or not np.all(np.isfinite(r)):
-        _fail("true_rul", true_rul, "must be finite and > 0 (RA is undefined at or after the end of life)")
+        fail("true_rul", true_rul, "must be finite and > 0 (RA is undefined at or after the end of life)")
     dists = [_as_distribution(p) for p in predictions]
     if len(dists) != r.size:
-        _fail("predictions", predictions, f"must have one entry per true RUL ({r.size})")
+        fail("predictions", predictions, f"must have one entry per true RUL ({r.size})")
     c = np.array([_central(d, rd, estimator, unit) for d, rd in dists])
     return 1.0 - np.abs(r - c) / r
 
@@ -253,17 +252,17 @@ def cumulative_relative_accuracy(times, true_rul, predictions, lam: float = 1.0,
         w = np.ones_like(p.r)
     elif isinstance(weights, str):
         if weights != "late":
-            _fail("weights", weights, "must be None, 'late', an array or a callable")
+            fail("weights", weights, "must be None, 'late', an array or a callable")
         w = 1.0 / p.r
     elif callable(weights):
         w = np.asarray(weights(p.r), dtype=float)
     else:
         w = np.asarray(weights, dtype=float).ravel()
     if w.shape != p.r.shape or np.any(~np.isfinite(w)) or np.any(w < 0.0):
-        _fail("weights", weights, f"must give {p.r.size} finite weights >= 0")
+        fail("weights", weights, f"must give {p.r.size} finite weights >= 0")
     w = w[sel]
     if not w.sum() > 0.0:
-        _fail("weights", weights, "are all 0 over the selected predictions")
+        fail("weights", weights, "are all 0 over the selected predictions")
     return float(np.dot(w, ra[sel]) / w.sum())
 
 
@@ -326,7 +325,7 @@ def _horizon(p: _Prepared, alpha: float, beta: float, stay_within: bool, bounds:
     elif bounds == "rul":
         lo, hi = (1.0 - alpha) * p.r, (1.0 + alpha) * p.r
     else:
-        _fail("bounds", bounds, "must be 'eol' (Saxena: r* +/- alpha t_EoL) or 'rul' (the alpha cone)")
+        fail("bounds", bounds, "must be 'eol' (Saxena: r* +/- alpha t_EoL) or 'rul' (the alpha cone)")
     ok = p.mass(lo, hi) >= beta
     if stay_within:
         ok = np.flip(np.logical_and.accumulate(np.flip(ok)))
@@ -359,11 +358,11 @@ def convergence(times, values, t_p: float | None = None) -> float:
     t = np.asarray(times, dtype=float).ravel()
     m = np.asarray(values, dtype=float).ravel()
     if t.size != m.size or t.size < 2:
-        _fail("values", values, "need at least two (time, metric) pairs of equal length")
+        fail("values", values, "need at least two (time, metric) pairs of equal length")
     if np.any(np.diff(t) <= 0.0) or not np.all(np.isfinite(t)):
-        _fail("times", times, "must be finite and strictly increasing")
+        fail("times", times, "must be finite and strictly increasing")
     if np.any(~(m >= 0.0)) or not np.all(np.isfinite(m)):
-        _fail("values", values, "must be finite and >= 0")
+        fail("values", values, "must be finite and >= 0")
     t_p = float(t[0]) if t_p is None else float(t_p)
     dt = np.diff(t)
     mi = m[:-1]
@@ -402,7 +401,7 @@ def interval_coverage(true_rul, predictions, level: float = 0.9, unit: str = "cy
     r = np.asarray(true_rul, dtype=float).ravel()
     dists = [_as_distribution(p) for p in predictions]
     if len(dists) != r.size or r.size == 0:
-        _fail("predictions", predictions, f"must have one entry per true RUL ({r.size}), at least one")
+        fail("predictions", predictions, f"must have one entry per true RUL ({r.size}), at least one")
     inside = np.empty(r.size, dtype=bool)
     for i, ((d, rd), ri) in enumerate(zip(dists, r)):
         lo, hi = d.interval(level, unit if rd else "cycles")
@@ -435,7 +434,7 @@ def _as_unit(u, k: int) -> UnitPredictions:
                                u.get("unit", "cycles"))
     if isinstance(u, (tuple, list)) and len(u) in (3, 4):
         return UnitPredictions(*u) if len(u) == 4 else UnitPredictions(u[0], u[1], u[2], f"unit{k}")
-    _fail("units", u, "must be UnitPredictions, dicts or (times, true_rul, predictions[, name]) tuples")
+    fail("units", u, "must be UnitPredictions, dicts or (times, true_rul, predictions[, name]) tuples")
 
 
 def _num(v) -> float | None:
@@ -493,7 +492,7 @@ def evaluate_units(units, alpha: float = 0.2, lam: float = 0.5, beta: float = 0.
     """Evaluate every unit and pool them: {"units": [per-unit dicts], "fleet": summary}."""
     units = list(units)
     if not units:
-        _fail("units", units, "must hold at least one unit")
+        fail("units", units, "must hold at least one unit")
     per = [evaluate_unit(_as_unit(u, k), alpha, lam, beta, level, estimator, cra_weights)
            for k, u in enumerate(units)]
 
@@ -538,3 +537,40 @@ def rul_summary(units, filter_name: str | None = None, alpha: float = 0.2, lam: 
     out = {k: ev["fleet"][k] for k in SUMMARY_KEYS}
     out["filter"] = filter_name
     return out
+
+
+# --------------------------------------------------------------------------------------
+# Evaluation over the fleet
+# --------------------------------------------------------------------------------------
+
+
+def evaluate_fleet(predictions: Sequence[UnitPredictions], filter_name: str | None = None, alpha: float = 0.2,
+                   lam: float = 0.5, beta: float = 0.5, level: float = 0.9) -> dict:
+    """Saxena metrics over the units with a known end of life.
+
+    Returns {"evaluation": ``evaluate_units`` result or None, "summary": ``rul_summary``
+    (keys of ``SUMMARY_KEYS`` plus ``filter``; undefined values None when no unit has a
+    truth), "evaluated": names of the evaluated units, "excluded": {name: reason}}.
+    """
+    preds = list(predictions)
+    if not preds:
+        fail("predictions", preds, "must hold at least one unit")
+    ok, excluded = [], {}
+    for p in preds:
+        r = np.asarray(p.true_rul, dtype=float)
+        if not np.all(np.isfinite(r)):
+            excluded[p.name] = "end of life unknown (runout or no truth)"
+        elif not np.any(r > 0.0):
+            excluded[p.name] = "no observation before the end of life"
+        else:
+            ok.append(p)
+    if ok:
+        ev = evaluate_units(ok, alpha=alpha, lam=lam, beta=beta, level=level)
+        summary = rul_summary(ev, filter_name)
+    else:
+        ev = None
+        summary = {k: None for k in SUMMARY_KEYS}
+        summary.update(n_units=0, alpha=float(alpha), beta=float(beta), credible_level=float(level),
+                       filter=filter_name)
+        summary["lambda"] = float(lam)
+    return {"evaluation": ev, "summary": summary, "evaluated": [p.name for p in ok], "excluded": excluded}

@@ -86,6 +86,8 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+from phm.errors import fail
+
 from phm.prognosis import lookup
 from simulator import crack
 from simulator.crack import CrackGrowthMaterial
@@ -119,18 +121,14 @@ _BRIDGE_STEPS = 12  # Gamma-bridge halvings of the crossing block in cycles_to_f
 THRESHOLD_NODE_STEP = 0.005
 
 
-def _fail(name: str, value, rule: str):
-    raise ValueError(f"{name}: value {value!r} {rule}")
-
-
 def _finite_number(name: str, x, lo: float | None = None, lo_open: bool = False) -> float:
     if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
-        _fail(name, x, "must be a number")
+        fail(name, x, "must be a number")
     x = float(x)
     if not math.isfinite(x):
-        _fail(name, x, "must be finite")
+        fail(name, x, "must be finite")
     if lo is not None and (x <= lo if lo_open else x < lo):
-        _fail(name, x, f"must be {'>' if lo_open else '>='} {lo}")
+        fail(name, x, f"must be {'>' if lo_open else '>='} {lo}")
     return x
 
 
@@ -156,16 +154,16 @@ class LoadSpectrum:
         s = np.atleast_1d(np.asarray(stress_range_pa, dtype=float)).ravel()
         n = np.atleast_1d(np.asarray(cycles, dtype=float)).ravel()
         if s.size == 0:
-            _fail("LoadSpectrum.stress_range_pa", stress_range_pa, "must hold at least one bin")
+            fail("LoadSpectrum.stress_range_pa", stress_range_pa, "must hold at least one bin")
         if n.shape != s.shape:
-            _fail("LoadSpectrum.cycles", cycles, f"must have one entry per bin ({s.size})")
+            fail("LoadSpectrum.cycles", cycles, f"must have one entry per bin ({s.size})")
         r = np.broadcast_to(np.asarray(r_ratio, dtype=float), s.shape).astype(float)
         if not np.all(np.isfinite(s)) or np.any(s < 0.0):
-            _fail("LoadSpectrum.stress_range_pa", stress_range_pa, "must be finite and >= 0 Pa")
+            fail("LoadSpectrum.stress_range_pa", stress_range_pa, "must be finite and >= 0 Pa")
         if not np.all(np.isfinite(n)) or np.any(n < 0.0) or not n.sum() > 0.0:
-            _fail("LoadSpectrum.cycles", cycles, "must be finite, >= 0 and not all 0")
+            fail("LoadSpectrum.cycles", cycles, "must be finite, >= 0 and not all 0")
         if not np.all(np.isfinite(r)) or np.any(r >= 1.0):
-            _fail("LoadSpectrum.r_ratio", r_ratio, "must be finite and < 1")
+            fail("LoadSpectrum.r_ratio", r_ratio, "must be finite and < 1")
         fh = _finite_number("LoadSpectrum.flight_hours", flight_hours, 0.0, lo_open=True)
         for name, v in (("stress_range_pa", s), ("cycles", n), ("r_ratio", r)):
             v.setflags(write=False)
@@ -207,7 +205,7 @@ class LoadSpectrum:
         """From (stress_range_pa, cycles_per_flight) pairs (or triples with R)."""
         rows = [tuple(float(v) for v in b) for b in bins]
         if not rows or any(len(b) not in (2, 3) for b in rows):
-            _fail("LoadSpectrum.from_bins", bins, "must be (stress_range_pa, cycles[, r_ratio]) rows")
+            fail("LoadSpectrum.from_bins", bins, "must be (stress_range_pa, cycles[, r_ratio]) rows")
         s = [b[0] for b in rows]
         n = [b[1] for b in rows]
         r = [b[2] if len(b) == 3 else None for b in rows]
@@ -229,10 +227,10 @@ class LoadSpectrum:
         """
         x = np.asarray(stress_range_pa, dtype=float).ravel()
         if x.size == 0 or not np.all(np.isfinite(x)) or np.any(x < 0.0):
-            _fail("stress_range_pa", stress_range_pa, "must be a non-empty array of finite values >= 0")
+            fail("stress_range_pa", stress_range_pa, "must be a non-empty array of finite values >= 0")
         nf = _finite_number("n_flights", n_flights, 0.0, lo_open=True)
         if not (isinstance(n_bins, (int, np.integer)) and n_bins >= 1):
-            _fail("n_bins", n_bins, "must be an integer >= 1")
+            fail("n_bins", n_bins, "must be an integer >= 1")
         top = x.max()
         if top == 0.0:
             return cls([0.0], [x.size / nf], r_ratio, flight_hours)
@@ -253,7 +251,7 @@ class LoadSpectrum:
         """
         spectra = list(spectra)
         if not spectra or not all(isinstance(s, LoadSpectrum) for s in spectra):
-            _fail("spectra", spectra, "must be a non-empty sequence of LoadSpectrum")
+            fail("spectra", spectra, "must be a non-empty sequence of LoadSpectrum")
         k = len(spectra)
         return cls(np.concatenate([s.stress_range_pa for s in spectra]),
                    np.concatenate([s.cycles for s in spectra]) / k,
@@ -284,17 +282,17 @@ class MeasurementModel:
 
     def __post_init__(self):
         if self.kind not in ("gaussian", "lognormal"):
-            _fail("MeasurementModel.kind", self.kind, "must be 'gaussian' or 'lognormal'")
+            fail("MeasurementModel.kind", self.kind, "must be 'gaussian' or 'lognormal'")
         _finite_number("MeasurementModel.sigma", self.sigma, 0.0, lo_open=True)
         _finite_number("MeasurementModel.bias", self.bias)
 
     def check_observation(self, z) -> float:
         """The observation as a float; ValueError for NaN, inf or (lognormal) z <= 0."""
         if z is None or isinstance(z, bool) or not np.isscalar(z) or not np.isfinite(z):
-            _fail("observation", z, "must be a finite number (crack depth in m); pass None to skip")
+            fail("observation", z, "must be a finite number (crack depth in m); pass None to skip")
         z = float(z)
         if self.kind == "lognormal" and not z > 0.0:
-            _fail("observation", z, "must be > 0 for a lognormal measurement model")
+            fail("observation", z, "must be > 0 for a lognormal measurement model")
         return z
 
     def log_likelihood(self, z: float, a_m) -> np.ndarray:
@@ -330,22 +328,22 @@ def calibrate_measurement_noise(estimates, truth, kind: str = "gaussian") -> Mea
     z = np.asarray(estimates, dtype=float).ravel()
     a = np.asarray(truth, dtype=float).ravel()
     if z.shape != a.shape:
-        _fail("truth", truth, f"must have one true depth per estimate ({z.size})")
+        fail("truth", truth, f"must have one true depth per estimate ({z.size})")
     if z.size < 3:
-        _fail("estimates", estimates, "need at least 3 (estimate, truth) pairs")
+        fail("estimates", estimates, "need at least 3 (estimate, truth) pairs")
     if not (np.all(np.isfinite(z)) and np.all(np.isfinite(a))):
-        _fail("estimates", estimates, "and truth must be finite (remove NaN pairs first)")
+        fail("estimates", estimates, "and truth must be finite (remove NaN pairs first)")
     if kind == "gaussian":
         r = z - a
     elif kind == "lognormal":
         if np.any(z <= 0.0) or np.any(a <= 0.0):
-            _fail("estimates", estimates, "and truth must be > 0 for a lognormal model")
+            fail("estimates", estimates, "and truth must be > 0 for a lognormal model")
         r = np.log(z) - np.log(a)
     else:
-        _fail("kind", kind, "must be 'gaussian' or 'lognormal'")
+        fail("kind", kind, "must be 'gaussian' or 'lognormal'")
     sigma = float(np.std(r, ddof=1))
     if not sigma > 0.0:
-        _fail("estimates", estimates, "have zero scatter about the truth; sigma must be > 0")
+        fail("estimates", estimates, "have zero scatter about the truth; sigma must be > 0")
     return MeasurementModel(sigma=sigma, kind=kind, bias=float(np.mean(r)), n_calibration=int(z.size))
 
 
@@ -386,7 +384,7 @@ class CrackPrior:
         if measurement.kind == "gaussian":
             med = z - measurement.bias
             if not med > 0.0:
-                _fail("observation", z, "minus the bias must be a positive depth")
+                fail("observation", z, "minus the bias must be a positive depth")
             log_sd = measurement.sigma / med
         else:
             med = z * math.exp(-measurement.bias)
@@ -553,27 +551,27 @@ class CrackStateSpace:
                  min_depth_m: float | None = None, cache_size: int = 64):
         self.material = CrackGrowthMaterial.ema() if material is None else material
         if not isinstance(self.material, CrackGrowthMaterial):
-            _fail("material", material, "must be a CrackGrowthMaterial")
+            fail("material", material, "must be a CrackGrowthMaterial")
         self.section_width_m = _finite_number("section_width_m", section_width_m, 0.0, lo_open=True)
         if law not in crack.LAWS:
-            _fail("law", law, f"must be one of {crack.LAWS}")
+            fail("law", law, f"must be one of {crack.LAWS}")
         self.law = law
         self.geometry = crack.edge_crack_factor_tada if geometry is None else geometry
         w = self.section_width_m
         if critical_depth_m is not None:
             critical_depth_m = _finite_number("critical_depth_m", critical_depth_m, 0.0, lo_open=True)
             if not critical_depth_m < w:
-                _fail("critical_depth_m", critical_depth_m, f"must be below the section width {w!r} m")
+                fail("critical_depth_m", critical_depth_m, f"must be below the section width {w!r} m")
         self.critical_depth_m = critical_depth_m
         self.measurement = MeasurementModel(sigma=0.03e-3) if measurement is None else measurement
         if not isinstance(self.measurement, MeasurementModel):
-            _fail("measurement", measurement, "must be a MeasurementModel")
+            fail("measurement", measurement, "must be a MeasurementModel")
         self.flight_cv = _finite_number("flight_cv", flight_cv, 0.0)
         self.stress_factor = stress_factor
         self.min_depth_m = 2e-3 * w if min_depth_m is None else _finite_number("min_depth_m", min_depth_m, 0.0,
                                                                                 lo_open=True)
         if not self.min_depth_m < w:
-            _fail("min_depth_m", self.min_depth_m, f"must be below the section width {w!r} m")
+            fail("min_depth_m", self.min_depth_m, f"must be below the section width {w!r} m")
         c_ref = self.material.nasgro_c if law == "nasgro" else self.material.paris_c
         self.reference_log10_c = math.log10(c_ref)
         self._cache: OrderedDict = OrderedDict()
@@ -670,7 +668,7 @@ class CrackStateSpace:
     def damage_table(self, spectrum: LoadSpectrum) -> DamageTable:
         """The (cached) damage table of ``spectrum``."""
         if not isinstance(spectrum, LoadSpectrum):
-            _fail("spectrum", spectrum, "must be a LoadSpectrum")
+            fail("spectrum", spectrum, "must be a LoadSpectrum")
         key = spectrum.key
         table = self._cache.get(key)
         if table is not None:
@@ -773,10 +771,10 @@ class CrackStateSpace:
     def _stack(self, log_dk0: np.ndarray, spectrum: LoadSpectrum) -> tuple[_TableStack, np.ndarray, np.ndarray]:
         """(stack, i, w): each particle between stack tables i and i + 1 with weight w on i + 1."""
         if self.law != "nasgro":
-            _fail("log_dk0", "given", "needs the NASGRO law (Paris has no threshold)")
+            fail("log_dk0", "given", "needs the NASGRO law (Paris has no threshold)")
         u = np.asarray(log_dk0, dtype=float) / THRESHOLD_NODE_STEP
         if not np.all(np.isfinite(u)):
-            _fail("log_dk0", log_dk0, "must be finite")
+            fail("log_dk0", log_dk0, "must be finite")
         k = np.floor(u).astype(int)
         stack = self._stacks.get(spectrum.key)
         if stack is None or not stack.covers(k):
@@ -928,7 +926,7 @@ class CrackStateSpace:
         lv = level[active]
         if block_cycles is None:
             if not (isinstance(blocks_per_life, (int, np.integer)) and blocks_per_life >= 1):
-                _fail("blocks_per_life", blocks_per_life, "must be an integer >= 1")
+                fail("blocks_per_life", blocks_per_life, "must be an integer >= 1")
             m = lv / blocks_per_life
             chunk = int(blocks_per_life) + 4
         else:

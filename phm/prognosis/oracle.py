@@ -32,16 +32,14 @@ import math
 
 import numpy as np
 
+from phm.errors import fail
+
 from phm.prognosis.filters import RulDistribution, RulEstimator, _check_cycles, _select, _weighted_stats
 from phm.prognosis.model import CrackPrior, CrackStateSpace, LoadSpectrum
 
 __all__ = ["GridPosterior"]
 
 _MAX_REGRIDS_PER_STEP = 6
-
-
-def _fail(name: str, value, rule: str):
-    raise ValueError(f"{name}: value {value!r} {rule}")
 
 
 class GridPosterior(RulEstimator):
@@ -59,17 +57,17 @@ class GridPosterior(RulEstimator):
                  n_rul_samples: int = 2000, seed=None, condition_on_survival: bool = True):
         super().__init__(model, spectrum)
         if not isinstance(prior, CrackPrior):
-            _fail("prior", prior, "must be a CrackPrior")
+            fail("prior", prior, "must be a CrackPrior")
         dim = 3 if prior.has_threshold else 2
         n_nodes = (81 if dim == 2 else 15) if n_nodes is None else n_nodes
         if isinstance(n_nodes, bool) or not isinstance(n_nodes, (int, np.integer)) or n_nodes < 9:
-            _fail("n_nodes", n_nodes, "must be an integer >= 9")
+            fail("n_nodes", n_nodes, "must be an integer >= 9")
         if not (0.0 < inner_sd < span_sd and math.isfinite(span_sd)):
-            _fail("inner_sd", (inner_sd, span_sd), "must satisfy 0 < inner_sd < span_sd")
+            fail("inner_sd", (inner_sd, span_sd), "must satisfy 0 < inner_sd < span_sd")
         if not 0.0 < shrink < 1.0:
-            _fail("shrink", shrink, "must be in (0, 1)")
+            fail("shrink", shrink, "must be in (0, 1)")
         if isinstance(n_rul_samples, bool) or not isinstance(n_rul_samples, (int, np.integer)) or n_rul_samples < 2:
-            _fail("n_rul_samples", n_rul_samples, "must be an integer >= 2")
+            fail("n_rul_samples", n_rul_samples, "must be an integer >= 2")
         self.prior = prior
         self.dim = dim
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
@@ -142,7 +140,7 @@ class GridPosterior(RulEstimator):
         lp = self.log_post
         top = np.max(lp)
         if not np.isfinite(top):
-            _fail("observations", [e[2] for e in self.events], "have zero likelihood on every grid node")
+            fail("observations", [e[2] for e in self.events], "have zero likelihood on every grid node")
         w = np.exp(lp - top)
         return w / w.sum()
 

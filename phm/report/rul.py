@@ -27,6 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
+from phm.prognosis.metrics import SUMMARY_KEYS
 from phm.report.html import HtmlReport
 
 __all__ = ["RUL_SECTIONS", "FLEET_SECTIONS", "write_unit_report", "write_rul_reports", "jsonable"]
@@ -505,24 +506,21 @@ _FLEET_ORDER = ("n_units", "alpha_lambda_pass_fraction", "alpha_lambda_onward_pa
                 "alpha", "beta", "lambda", "credible_level")
 
 
-def write_rul_reports(predictions, output_dir, filter_name: str, fleet: dict | None = None, setup: dict | None = None,
+def write_rul_reports(predictions, output_dir, filter_name: str, fleet: dict, setup: dict | None = None,
                       notes: Sequence[str] = (), warnings_: Sequence[str] = (), alpha: float = 0.2, lam: float = 0.5,
                       beta: float = 0.5, level: float = 0.9) -> dict:
     """Write every unit's report and the fleet summary under ``output_dir``.
 
     ``predictions``: the ``UnitPredictions`` of ``run_filters``; ``fleet``: the
-    ``evaluate_fleet`` result (computed if None); ``setup``: rows for the set-up table (source,
+    ``phm.prognosis.metrics.evaluate_fleet`` result; ``setup``: rows for the set-up table (source,
     filter, model choices); ``notes`` / ``warnings_``: printed on every page (warnings in a red
     box, e.g. when the depth estimates are truth plus noise). Returns {"html", "json" (the
     fleet files), "units": [{"name", "html", "json"}], "summary", "fleet"}.
     """
-    from phm.prognosis.fleet import evaluate_fleet
-
     plt = _pyplot()
     preds = list(predictions)
     out = Path(output_dir)
     (out / "units").mkdir(parents=True, exist_ok=True)
-    fleet = evaluate_fleet(preds, filter_name, alpha, lam, beta, level) if fleet is None else fleet
     ev = fleet["evaluation"]
     evals = {u["name"]: u for u in ev["units"]} if ev else {}
     units = []
@@ -548,8 +546,6 @@ def write_rul_reports(predictions, output_dir, filter_name: str, fleet: dict | N
     if setup:
         rep.table(setup)
     rep.heading(FLEET_SECTIONS[1])
-    from phm.prognosis.metrics import SUMMARY_KEYS
-
     rows = [{"metric": k, "value": summary.get(k), "meaning": SUMMARY_KEYS.get(k, "")} for k in _FLEET_ORDER
             if k in summary]
     rep.table(rows, caption="Saxena et al. (2008, 2010) metrics over the units (phm.prognosis.metrics)")

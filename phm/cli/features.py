@@ -1,7 +1,6 @@
 """``phm features DATASET -o FEATURES.parquet``: the feature table of a dataset folder.
 
-Mounted into the main parser with ``add_features_commands(sub)``; also runnable on its own:
-``python -m phm.features.cli features data/quickstart -o out/quickstart.parquet``.
+Mounted into the main parser with ``add_features_commands(sub)``.
 
 Prints a readable summary (rows, recordings, feature columns, time), or with ``--json`` one
 object with the keys ``rows``, ``recordings``, ``features``, ``output``, ``seconds`` (and
@@ -22,41 +21,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+import time
+from pathlib import Path
 
-__all__ = ["add_features_commands", "main"]
+from phm.cli.common import fraction, non_negative_float, positive_float, positive_int
+from phm.diagnosis import held_out_conditions
+from phm.features import GearTrain, feature_columns
+from phm.features import dataset as D
+from phm.features.aggregate import average_rows, load_gate
 
-
-def _number(cast, ok, rule):
-    """An argparse type: ``cast(text)`` that must satisfy ``ok`` (``rule`` says how)."""
-    what = "an integer" if cast is int else "a number"
-
-    def parse(text: str):
-        try:
-            value = cast(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"value {text!r} is not {what}") from None
-        if not ok(value):
-            raise argparse.ArgumentTypeError(f"value {text!r} must be {rule}")
-        return value
-
-    return parse
-
-
-_positive_float = _number(float, lambda v: v > 0, "> 0")
-_fraction = _number(float, lambda v: 0.0 <= v < 1.0, "in [0, 1)")
-_non_negative_float = _number(float, lambda v: v >= 0, ">= 0")
-_positive_int = _number(int, lambda v: v >= 1, ">= 1")
+__all__ = ["add_features_commands"]
 
 
 def _cmd_features(args) -> int:
-    import time
-    from pathlib import Path
-
-    from phm.features import GearTrain, feature_columns
-    from phm.features import dataset as D
-    from phm.features.aggregate import average_rows, load_gate
-
     t0 = time.perf_counter()
     src = Path(args.dataset)
     if not src.is_dir():
@@ -78,8 +55,6 @@ def _cmd_features(args) -> int:
         raise ValueError(f"DATASET: {args.dataset} gives no feature rows (no recordings, or all shorter than "
                          f"--window {args.window})")
     if args.held_out is not None:
-        from phm.diagnosis import held_out_conditions
-
         column, values = args.held_out
         column = column if column in table else f"cond_{column}"
         train, test = held_out_conditions(table, column, values)
@@ -164,9 +139,9 @@ def add_features_commands(subparsers) -> argparse.ArgumentParser:
                     "DATASET/features/ (keyed by the parameters and the manifest), so a rerun is instant.")
     p.add_argument("dataset", metavar="DATASET", help="dataset folder (with manifest.jsonl)")
     p.add_argument("-o", "--output", required=True, metavar="FEATURES.parquet", help="output table (.parquet or .csv)")
-    p.add_argument("--window", type=_positive_float, default=None, metavar="S",
+    p.add_argument("--window", type=positive_float, default=None, metavar="S",
                    help="analysis window [s] inside each recording (default: the whole recording)")
-    p.add_argument("--overlap", type=_fraction, default=0.0, metavar="F", help="window overlap fraction in [0, 1)")
+    p.add_argument("--overlap", type=fraction, default=0.0, metavar="F", help="window overlap fraction in [0, 1)")
     p.add_argument("--gear", choices=["auto", "ema", "thesis"], default="auto",
                    help="gear train (default auto: from the recordings' preset)")
     p.add_argument("--channels", type=_name_list, default=None, metavar="CH[,CH...]",
@@ -179,26 +154,15 @@ def add_features_commands(subparsers) -> argparse.ArgumentParser:
                         "(phm.diagnosis.held_out_conditions: whole recordings, conditions unseen in training)")
     p.add_argument("--side", choices=["train", "test"], default=None,
                    help="with --held-out: write the training side (the other conditions) or the held-out test side")
-    p.add_argument("--min-load-a", type=_non_negative_float, default=None, metavar="A",
+    p.add_argument("--min-load-a", type=non_negative_float, default=None, metavar="A",
                    help="load gate: keep the windows whose |mean i_q| (measured) is at least A amperes")
     p.add_argument("--average-by", type=_name_list, default=None, metavar="COL[,COL...]",
                    help="one row per group of rows with equal COLs (e.g. unit_id,label_snapshot: one inspection), "
                         "the mean of each feature (phm.features.aggregate.average_rows)")
-    p.add_argument("--average-n", type=_positive_int, default=None, metavar="N",
+    p.add_argument("--average-n", type=positive_int, default=None, metavar="N",
                    help="with --average-by: average chunks of N rows of a group (the same N for train and test)")
     p.add_argument("--no-cache", action="store_true", help="neither read nor write DATASET/features/")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_features)
     return p
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m phm.features.cli ...``, the same as the ``phm`` command."""
-    from phm.cliutil import standalone_main
-
-    return standalone_main(add_features_commands, argv, "PHM toolkit: feature commands.")
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

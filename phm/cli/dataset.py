@@ -1,7 +1,6 @@
 """``phm dataset ...``: generate, info, verify, index, export.
 
-Mounted into the main parser with ``add_dataset_commands(sub)``; also runnable on its own:
-``python -m phm.data.cli dataset generate datasets/quickstart.toml -o data/quickstart``.
+Mounted into the main parser with ``add_dataset_commands(sub)``.
 
 Exit codes: 0 ok, 1 failures (failed runs, bad files), 2 bad input (a ValueError: unreadable
 recipe, not a dataset folder, conflicting options).
@@ -14,14 +13,11 @@ import json
 import sys
 from pathlib import Path
 
-__all__ = ["add_dataset_commands", "main"]
+from phm.cli.common import emit, positive_int
+from phm.data.generate import GenerationError, generate
+from phm.data.manifest import Dataset, dataset_summary, export_csv, rebuild_manifest, verify_dataset
 
-
-def _emit(summary: dict, as_json: bool, lines: list[str]) -> None:
-    if as_json:
-        print(json.dumps(summary, indent=2, allow_nan=True))
-    else:
-        print("\n".join(lines))
+__all__ = ["add_dataset_commands"]
 
 
 def _size(n: float) -> str:
@@ -32,22 +28,10 @@ def _size(n: float) -> str:
     return f"{n} B"  # pragma: no cover
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"value {text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"value {text!r} must be >= 1")
-    return value
-
-
 # --------------------------------------------------------------------------------------
 
 
 def _cmd_generate(args) -> int:
-    from phm.data.generate import GenerationError, generate
-
     if args.workers is not None and args.scheduler is not None:
         raise ValueError("--workers and --scheduler exclude each other")
     try:
@@ -65,13 +49,11 @@ def _cmd_generate(args) -> int:
         lines.append(f"    parameters: {json.dumps(f['params'])}")
     if summary["failures"]:
         lines.append("  rerun the same command to retry the failed runs (complete files are kept)")
-    _emit(summary, args.json, lines)
+    emit(summary, args.json, lines)
     return 1 if summary["failed"] else 0
 
 
 def _cmd_info(args) -> int:
-    from phm.data.manifest import Dataset, dataset_summary
-
     ds = Dataset(args.directory)
     s = dataset_summary(ds)
     lines = [f"Dataset {s['name'] or ''} in {s['directory']}: {s['recordings']} recordings, "
@@ -97,13 +79,11 @@ def _cmd_info(args) -> int:
         lines.append(f"  {title}:")
         for k, d in group.items():
             lines.append(f"    {k}: {describe(d)}")
-    _emit(s, args.json, lines)
+    emit(s, args.json, lines)
     return 0
 
 
 def _cmd_verify(args) -> int:
-    from phm.data.manifest import verify_dataset
-
     s = verify_dataset(args.directory, progress=None if not args.json else False)
     lines = [f"{s['directory']}: {s['checked']} recordings checked, "
              + ("all OK" if s["ok"] else f"{len(s['bad'])} BAD")]
@@ -111,33 +91,29 @@ def _cmd_verify(args) -> int:
         lines.append(f"  BAD {b['path']}: {b['reason']}")
     for w in s["warnings"]:
         lines.append(f"  warning {w['path']}: {w['reason']}")
-    _emit(s, args.json, lines)
+    emit(s, args.json, lines)
     return 0 if s["ok"] else 1
 
 
 def _cmd_index(args) -> int:
-    from phm.data.manifest import rebuild_manifest
-
     entries, bad = rebuild_manifest(args.directory, write=True, progress=None if not args.json else False)
     s = {"directory": str(args.directory), "recordings": len(entries), "bad": bad, "ok": not bad,
          "manifest": str(Path(args.directory) / "manifest.jsonl")}
     lines = [f"{args.directory}: manifest rebuilt from {len(entries)} recording files"
              + (f", {len(bad)} bad files left out" if bad else "")]
     lines += [f"  BAD {b['path']}: {b['reason']}" for b in bad]
-    _emit(s, args.json, lines)
+    emit(s, args.json, lines)
     return 0 if not bad else 1
 
 
 def _cmd_export(args) -> int:
-    from phm.data.manifest import export_csv
-
     if not args.csv:
         raise ValueError("export: choose a format: --csv (the only one so far)")
     s = export_csv(args.directory, args.output, progress=not args.json)
     lines = [f"{s['recordings']} recordings exported as CSV to {s['output']} ({_size(s['size_bytes'])}); "
              f"index {s['index']}"]
     lines += [f"  BAD {b['path']}: {b['reason']}" for b in s["bad"]]
-    _emit(s, args.json, lines)
+    emit(s, args.json, lines)
     return 0 if not s["bad"] else 1
 
 
@@ -156,7 +132,7 @@ def add_dataset_commands(subparsers) -> argparse.ArgumentParser:
     g.add_argument("recipe", metavar="RECIPE.toml", help="dataset recipe, e.g. datasets/quickstart.toml")
     g.add_argument("-o", "--output", default=None, metavar="DIR", help="output folder (default data/<recipe name>)")
     where = g.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+    where.add_argument("--workers", type=positive_int, default=None, metavar="N",
                        help="local worker processes (default: one per CPU; 1 runs in this process)")
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="run on an existing Dask cluster, e.g. tcp://10.0.0.5:8786")
@@ -179,14 +155,3 @@ def add_dataset_commands(subparsers) -> argparse.ArgumentParser:
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=_cmd_export)
     return ds
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m phm.data.cli ...``, the same as the ``phm`` command."""
-    from phm.cliutil import standalone_main
-
-    return standalone_main(add_dataset_commands, argv, "PHM toolkit: dataset commands.")
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

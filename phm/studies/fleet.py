@@ -85,11 +85,21 @@ from typing import Iterable, Sequence
 import numpy as np
 import pandas as pd
 
+from phm.errors import fail
+
+from phm.data import Dataset
+from phm.data.recipe import derive_seed, load_recipe
+from phm.diagnosis import TrainedModel
+from phm.features import GearTrain, Signals, extract_features
 from phm.prognosis.filters import CrackUKF, ParticleFilter
 from phm.prognosis.metrics import UnitPredictions
 from phm.prognosis.model import (CrackPrior, CrackStateSpace, LoadSpectrum, MeasurementModel,
                                  calibrate_measurement_noise)
 from phm.prognosis.oracle import GridPosterior
+from simulator import life
+from simulator.life import LifeResult, LifeScenario, simulate_life
+from simulator.params import preset
+from simulator.stiffness import build_stiffness_tables
 
 __all__ = [
     "OBSERVATION_COLUMNS",
@@ -103,7 +113,6 @@ __all__ = [
     "crack_model",
     "fleet_prior",
     "run_filters",
-    "evaluate_fleet",
 ]
 
 OBSERVATION_COLUMNS = ("unit_id", "flight", "cycles", "flight_hours", "depth_estimate_m")
@@ -126,18 +135,14 @@ DEPTH_SOURCES = {
 }
 
 
-def _fail(name: str, value, rule: str):
-    raise ValueError(f"{name}: value {value!r} {rule}")
-
-
 def _check_sigma(name: str, sigma) -> float:
     if isinstance(sigma, bool) or not isinstance(sigma, (int, float, np.integer, np.floating)):
-        _fail(name, sigma, "must be a number (m)")
+        fail(name, sigma, "must be a number (m)")
     sigma = float(sigma)
     if not (math.isfinite(sigma) and sigma > 0.0):
-        _fail(name, sigma, "must be a finite depth error > 0 m")
+        fail(name, sigma, "must be a finite depth error > 0 m")
     if sigma > 1e-3:
-        _fail(name, sigma, "m is larger than 1 mm, i.e. most of the tooth root; give metres, e.g. 3e-05")
+        fail(name, sigma, "m is larger than 1 mm, i.e. most of the tooth root; give metres, e.g. 3e-05")
     return sigma
 
 
@@ -170,34 +175,34 @@ class FleetObservations:
 
     def __post_init__(self):
         if not isinstance(self.table, pd.DataFrame):
-            _fail("FleetObservations.table", type(self.table).__name__, "must be a pandas DataFrame")
+            fail("FleetObservations.table", type(self.table).__name__, "must be a pandas DataFrame")
         missing = [c for c in OBSERVATION_COLUMNS if c not in self.table.columns]
         if missing:
-            _fail("FleetObservations.table", list(self.table.columns), f"lacks the column(s) {missing}")
+            fail("FleetObservations.table", list(self.table.columns), f"lacks the column(s) {missing}")
         if self.depth_source not in DEPTH_SOURCES:
-            _fail("FleetObservations.depth_source", self.depth_source, f"must be one of {sorted(DEPTH_SOURCES)}")
+            fail("FleetObservations.depth_source", self.depth_source, f"must be one of {sorted(DEPTH_SOURCES)}")
         t = self.table.copy()
         if t.empty:
-            _fail("FleetObservations.table", "empty table", "must hold at least one observation")
+            fail("FleetObservations.table", "empty table", "must hold at least one observation")
         for c in OBSERVATION_COLUMNS + TRUTH_COLUMNS:
             if c in t.columns:
                 t[c] = pd.to_numeric(t[c], errors="raise").astype(float)
         for c in ("flight", "cycles", "flight_hours"):
             bad = ~(np.isfinite(t[c].to_numpy()) & (t[c].to_numpy() >= 0.0))
             if bad.any():
-                _fail(f"FleetObservations.table[{c!r}]", t[c].to_numpy()[bad][:3].tolist(), "must be finite and >= 0")
+                fail(f"FleetObservations.table[{c!r}]", t[c].to_numpy()[bad][:3].tolist(), "must be finite and >= 0")
         z = t["depth_estimate_m"].to_numpy()
         if not np.all(np.isfinite(z)):
             rows = np.flatnonzero(~np.isfinite(z))[:5].tolist()
-            _fail("FleetObservations.table['depth_estimate_m']", z[~np.isfinite(z)][:3].tolist(),
+            fail("FleetObservations.table['depth_estimate_m']", z[~np.isfinite(z)][:3].tolist(),
                   f"must be finite (rows {rows}); drop missing estimates before filtering")
         t["unit_id"] = t["unit_id"].astype(int)
         t = t.sort_values(["unit_id", "cycles"], kind="stable").reset_index(drop=True)
         for uid, g in t.groupby("unit_id", sort=True):
             if np.any(np.diff(g["flight"].to_numpy()) < 0.0):
-                _fail("FleetObservations.table['flight']", int(uid), "must grow with the cycles within each unit")
+                fail("FleetObservations.table['flight']", int(uid), "must grow with the cycles within each unit")
             if "truth_flights_to_failure" in g and g["truth_flights_to_failure"].nunique(dropna=False) > 1:
-                _fail("FleetObservations.table['truth_flights_to_failure']", int(uid),
+                fail("FleetObservations.table['truth_flights_to_failure']", int(uid),
                       "must be one value per unit (the unit's end of life)")
         self.table = t
         if self.measurement_sigma_m is not None:
@@ -245,7 +250,7 @@ class FleetObservations:
         if self.depth_source in ("synthetic", "truth_plus_noise") and self.measurement_sigma_m is not None:
             counts = np.unique(out["n_estimates"])
             if counts.size != 1:
-                _fail("averaged", counts.tolist(), "needs the same number of estimates at every inspection for "
+                fail("averaged", counts.tolist(), "needs the same number of estimates at every inspection for "
                                                    "the known noise (sigma / sqrt(n))")
             sigma = self.measurement_sigma_m / math.sqrt(float(counts[0]))
         n = int(out["n_estimates"].median())
@@ -270,24 +275,22 @@ class FleetObservations:
         schedule of a run-to-failure recipe's snapshots (``LifeScenario.snapshot_points``).
         ``per_inspection``: independent estimates per inspection (rows at the same cycles, e.g.
         the recorded windows of one flight; see ``averaged``)."""
-        from simulator.life import LifeResult
-
         results = list(results)
         if not results or not all(isinstance(r, LifeResult) for r in results):
-            _fail("results", results, "must be a non-empty sequence of simulator.life.LifeResult")
+            fail("results", results, "must be a non-empty sequence of simulator.life.LifeResult")
         sigma = _check_sigma("measurement_sigma_m", measurement_sigma_m)
         if isinstance(every_n_flights, bool) or not (isinstance(every_n_flights, (int, float, np.integer))
                                                      and math.isfinite(every_n_flights) and every_n_flights >= 1):
-            _fail("every_n_flights", every_n_flights, "must be a number of flights >= 1")
+            fail("every_n_flights", every_n_flights, "must be a number of flights >= 1")
         if isinstance(per_inspection, bool) or not isinstance(per_inspection, (int, np.integer)) or per_inspection < 1:
-            _fail("per_inspection", per_inspection, "must be an integer >= 1")
+            fail("per_inspection", per_inspection, "must be an integer >= 1")
         if life_fractions is not None:
             fr = np.asarray(life_fractions, dtype=float).ravel()
             if fr.size == 0 or not np.all((fr >= 0.0) & (fr < 1.0)) or np.any(np.diff(fr) <= 0.0):
-                _fail("life_fractions", life_fractions, "must be ascending fractions in [0, 1)")
+                fail("life_fractions", life_fractions, "must be ascending fractions in [0, 1)")
         ids = list(range(len(results))) if unit_ids is None else [int(u) for u in unit_ids]
         if len(ids) != len(results) or len(set(ids)) != len(ids):
-            _fail("unit_ids", unit_ids, f"must be {len(results)} distinct ids")
+            fail("unit_ids", unit_ids, f"must be {len(results)} distinct ids")
         rows = []
         notes = []
         for uid, r in zip(ids, results):
@@ -333,28 +336,26 @@ class FleetObservations:
         on features made the same way (its feature names are checked). None: truth + N(0, ``measurement_sigma_m``^2),
         flagged as ``depth_source = "truth_plus_noise"``. ``units``: only the first N units.
         """
-        from phm.data import Dataset
-
         d = Path(dataset_dir)
         if not d.is_dir():
-            _fail("SOURCE", str(dataset_dir), "is not a directory (give a run-to-failure dataset folder or 'simulate')")
+            fail("FleetObservations.from_dataset.dataset_dir", str(dataset_dir), "is not a directory (give a run-to-failure dataset folder or 'simulate')")
         if not (d / "manifest.jsonl").is_file():
-            _fail("SOURCE", str(dataset_dir), "has no manifest.jsonl: not a dataset folder (phm dataset generate "
+            fail("FleetObservations.from_dataset.dataset_dir", str(dataset_dir), "has no manifest.jsonl: not a dataset folder (phm dataset generate "
                                               "datasets/run-to-failure.toml -o DIR), or an interrupted generation")
         ds = Dataset(d)
         if len(ds) == 0:
-            _fail("SOURCE", str(dataset_dir), "holds no recordings")
+            fail("FleetObservations.from_dataset.dataset_dir", str(dataset_dir), "holds no recordings")
         need = ("unit", "flights", "cycles", "crack_depth_m")
         lab, _ = ds.keys()
         lacking = [k for k in need if k not in lab]
         if lacking:
-            _fail("SOURCE", str(dataset_dir), f"is not a run-to-failure dataset: its recordings lack the label(s) "
+            fail("FleetObservations.from_dataset.dataset_dir", str(dataset_dir), f"is not a run-to-failure dataset: its recordings lack the label(s) "
                                               f"{lacking} (recipe mode 'run_to_failure')")
         entries = [e for e in ds.entries if all(e.labels.get(k) is not None for k in need)]
         unit_ids = sorted({int(e.labels["unit"]) for e in entries})
         if units is not None:
             if isinstance(units, bool) or not isinstance(units, (int, np.integer)) or units < 1:
-                _fail("--units", units, "must be an integer >= 1")
+                fail("FleetObservations.from_dataset.units", units, "must be an integer >= 1")
             unit_ids = unit_ids[: int(units)]
             entries = [e for e in entries if int(e.labels["unit"]) in unit_ids]
         scenario, notes = _dataset_scenario(d)
@@ -379,7 +380,7 @@ class FleetObservations:
             source = "depth_model"
             notes.append(f"depth estimates: model {depth_model_path} on the features of each recording")
         else:
-            sigma = _check_sigma("--measurement-sigma", measurement_sigma_m)
+            sigma = _check_sigma("FleetObservations.from_dataset.measurement_sigma_m", measurement_sigma_m)
             rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(7,)))
             table["depth_estimate_m"] = table["truth_depth_m"] + sigma * rng.standard_normal(len(table))
             source = "truth_plus_noise"
@@ -392,9 +393,6 @@ class FleetObservations:
         if scenario.critical_depth_m is not None:
             failure_depth = float(scenario.critical_depth_m)
         if failure_depth is None:
-            from simulator.params import preset
-            from simulator.stiffness import build_stiffness_tables
-
             failure_depth = float(build_stiffness_tables(preset(scenario.preset),
                                                          crack_depths_m=[0.0]).critical_crack_depth_m)
             notes.append(f"no critical_depth_m labels: failure at the {scenario.preset} stiffness model's ligament "
@@ -409,22 +407,15 @@ class FleetObservations:
 def simulate_fleet(n_units: int, seed: int = 0) -> list:
     """``n_units`` lives of the calibrated ema scenario: unit k is ``simulate_life`` with the life
     seed ``derive_seed(seed, 3, k)``, unit k of a run-to-failure recipe with seed ``seed``."""
-    from phm.data.recipe import derive_seed
-    from simulator.life import LifeScenario, simulate_life
-
     return [simulate_life(LifeScenario(seed=derive_seed(seed, 3, k), snapshot_points=())) for k in range(n_units)]
 
 
 def _dataset_scenario(d: Path):
     """The fleet's ``LifeScenario`` from the dataset's recipe copy (defaults if absent)."""
-    from simulator.life import LifeScenario
-
     notes = []
     recipe_file = d / "recipe.toml"
     kw = {"snapshot_points": ()}
     if recipe_file.is_file():
-        from phm.data.recipe import load_recipe
-
         rec = load_recipe(recipe_file)
         kw["preset"] = rec.preset
         rtf = rec.run_to_failure
@@ -442,15 +433,12 @@ def _dataset_scenario(d: Path):
 
 def _depth_model_estimates(ds, entries, model_path, preset: str, progress: bool) -> dict[str, float]:
     """recording_id -> mean predicted depth over the recording's feature windows."""
-    from phm.diagnosis import TrainedModel
-    from phm.features import GearTrain, Signals, extract_features
-
     p = Path(model_path)
     if not p.is_file():
-        _fail("--depth-model", str(model_path), "does not exist (train one: phm train FEATURES --task depth)")
+        fail("FleetObservations.from_dataset.depth_model_path", str(model_path), "does not exist (train a depth regressor on a feature table first)")
     model = TrainedModel.load(p)
     if model.task != "depth":
-        _fail("--depth-model", str(model_path), f"is a {model.task!r} model; a 'depth' regressor is needed")
+        fail("FleetObservations.from_dataset.depth_model_path", str(model_path), f"is a {model.task!r} model; a 'depth' regressor is needed")
     gear = GearTrain.thesis() if preset == "thesis" else GearTrain.ema()
     out: dict[str, float] = {}
     for e in entries:
@@ -495,13 +483,11 @@ def design_spectrum(scenario=None, n_flights: int = 2000, seed: int = 0, n_bins:
     (``simulator.life.draw_flight_spectra``), binned by damage-equivalent stress; for a bench
     scenario (``constant_stress_range_pa``) the constant spectrum.
     """
-    from simulator import life
-
     sc = life.LifeScenario(snapshot_points=()) if scenario is None else scenario
     if not isinstance(sc, life.LifeScenario):
-        _fail("scenario", sc, "must be a simulator.life.LifeScenario")
+        fail("scenario", sc, "must be a simulator.life.LifeScenario")
     if isinstance(n_flights, bool) or not isinstance(n_flights, (int, np.integer)) or n_flights < 1:
-        _fail("n_flights", n_flights, "must be an integer >= 1")
+        fail("n_flights", n_flights, "must be an integer >= 1")
     fh = sc.flight_hours_per_flight
     if sc.constant_stress_range_pa is not None:
         s = float(sc.constant_stress_range_pa)
@@ -525,8 +511,6 @@ def design_spectrum(scenario=None, n_flights: int = 2000, seed: int = 0, n_bins:
 
 
 def _dynamic_load(obs: FleetObservations):
-    from simulator import life
-
     if obs.dynamic_load is not None:
         return obs.dynamic_load
     sc = obs.scenario if obs.scenario is not None else life.LifeScenario(snapshot_points=())
@@ -540,8 +524,6 @@ def crack_model(obs: FleetObservations, design: DesignSpectrum, measurement: Mea
     """``CrackStateSpace`` of the fleet's scenario: its material, law and geometry factor, the
     root chord of its preset, K_dyn(a, T(S)) per stress bin (module docstring), the failure
     depth, ``measurement``, and ``flight_cv`` (None: measured on the design flights)."""
-    from simulator import life
-
     sc = obs.scenario if obs.scenario is not None else life.LifeScenario(snapshot_points=())
     width = life.root_stress_model(sc.preset).section_width_m
     table = _dynamic_load(obs)
@@ -600,8 +582,6 @@ def fleet_prior(obs: FleetObservations, model: CrackStateSpace, log10_c_sd: floa
     """Population prior of the fleet's scenario: initial flaw lognormal (median, scatter), log10 C
     normal at the material's C with sd sqrt(scatter^2 + model-form^2) and, with ``threshold``
     (NASGRO with dK_0 scatter), ln(dK_0 / dK_0,material) ~ N(0, scatter^2) (module docstring)."""
-    from simulator import life
-
     sc = obs.scenario if obs.scenario is not None else life.LifeScenario(snapshot_points=())
     threshold = bool(threshold) and model.law == "nasgro" and sc.delta_k0_scatter > 0.0
     form = MODEL_FORM_LOG10_C_SD if threshold else MODEL_FORM_LOG10_C_SD_NO_THRESHOLD
@@ -617,13 +597,13 @@ def _measurement_for(obs: FleetObservations, unit_id: int, given: MeasurementMod
     if obs.depth_source in ("synthetic", "truth_plus_noise") and obs.measurement_sigma_m is not None:
         return MeasurementModel(obs.measurement_sigma_m)
     if sigma_m is not None:
-        return MeasurementModel(_check_sigma("--measurement-sigma", sigma_m))
+        return MeasurementModel(_check_sigma("run_filters.measurement_sigma_m", sigma_m))
     if "truth_depth_m" in obs.table.columns:
         others = obs.table[obs.table["unit_id"] != unit_id]
         if len(others) >= 3:
             m = calibrate_measurement_noise(others["depth_estimate_m"].to_numpy(), others["truth_depth_m"].to_numpy())
             return m
-    _fail("--measurement-sigma", None, "is needed: no calibration data (truth depths of other units) to learn "
+    fail("run_filters.measurement_sigma_m", None, "is needed: no calibration data (truth depths of other units) to learn "
                                        "the depth-estimate error from")
 
 
@@ -652,12 +632,12 @@ def run_filters(obs: FleetObservations, filter: str = "pf", n_particles: int = 1
     measurement model and diagnostics (see ``_unit_extra``).
     """
     if filter not in FILTERS:
-        _fail("--filter", filter, f"must be one of {list(FILTERS)}")
+        fail("run_filters.filter", filter, f"must be one of {list(FILTERS)}")
     if not isinstance(obs, FleetObservations):
-        _fail("obs", type(obs).__name__, "must be FleetObservations")
+        fail("obs", type(obs).__name__, "must be FleetObservations")
     if filter == "pf" and (isinstance(n_particles, bool) or not isinstance(n_particles, (int, np.integer))
                            or n_particles < 10):
-        _fail("--particles", n_particles, "must be an integer >= 10")
+        fail("run_filters.n_particles", n_particles, "must be an integer >= 10")
     design = design_spectrum(obs.scenario, seed=seed) if design is None else design
     wanted = obs.units if units is None else [int(u) for u in units]
     out = []
@@ -665,7 +645,7 @@ def run_filters(obs: FleetObservations, filter: str = "pf", n_particles: int = 1
     for uid in wanted:
         rows = obs.unit(uid)
         if rows.empty:
-            _fail("units", uid, "has no observations")
+            fail("units", uid, "has no observations")
         meas = _measurement_for(obs, uid, measurement, measurement_sigma_m)
         if base_model is None:
             base_model = crack_model(obs, design, meas, flight_cv)
@@ -781,42 +761,3 @@ def _unit_extra(uid, kind, est, model, prior, spectrum, t, hours, cycles, preds,
         "diagnostics": diag,
         "notes": notes,
     }
-
-
-# --------------------------------------------------------------------------------------
-# Evaluation over the fleet
-# --------------------------------------------------------------------------------------
-
-
-def evaluate_fleet(predictions: Sequence[UnitPredictions], filter_name: str | None = None, alpha: float = 0.2,
-                   lam: float = 0.5, beta: float = 0.5, level: float = 0.9) -> dict:
-    """Saxena metrics over the units with a known end of life.
-
-    Returns {"evaluation": ``evaluate_units`` result or None, "summary": ``rul_summary``
-    (keys of ``SUMMARY_KEYS`` plus ``filter``; undefined values None when no unit has a
-    truth), "evaluated": names of the evaluated units, "excluded": {name: reason}}.
-    """
-    from phm.prognosis.metrics import SUMMARY_KEYS, evaluate_units, rul_summary
-
-    preds = list(predictions)
-    if not preds:
-        _fail("predictions", preds, "must hold at least one unit")
-    ok, excluded = [], {}
-    for p in preds:
-        r = np.asarray(p.true_rul, dtype=float)
-        if not np.all(np.isfinite(r)):
-            excluded[p.name] = "end of life unknown (runout or no truth)"
-        elif not np.any(r > 0.0):
-            excluded[p.name] = "no observation before the end of life"
-        else:
-            ok.append(p)
-    if ok:
-        ev = evaluate_units(ok, alpha=alpha, lam=lam, beta=beta, level=level)
-        summary = rul_summary(ev, filter_name)
-    else:
-        ev = None
-        summary = {k: None for k in SUMMARY_KEYS}
-        summary.update(n_units=0, alpha=float(alpha), beta=float(beta), credible_level=float(level),
-                       filter=filter_name)
-        summary["lambda"] = float(lam)
-    return {"evaluation": ev, "summary": summary, "evaluated": [p.name for p in ok], "excluded": excluded}

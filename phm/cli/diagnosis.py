@@ -1,0 +1,72 @@
+"""``phm train`` and ``phm evaluate``: detectors, severity classifiers and depth regressors."""
+
+from __future__ import annotations
+
+from phm.cli.common import emit
+from phm.diagnosis import TrainedModel, evaluate, select_feature_columns, train
+from phm.features.dataset import table_or_dataset
+from phm.report.evaluation import write_evaluation_report
+
+__all__ = ["add_diagnosis_commands"]
+
+
+def _cmd_train(args) -> int:
+    table = table_or_dataset(args.features)
+    if args.feature_columns:
+        table = select_feature_columns(table, args.feature_columns)
+    model = train(table, args.task, args.model, target_false_alarm_rate=args.target_false_alarm_rate)
+    path = model.save(args.output)
+    summary = {"task": model.task, "model": model.model_name, "output": str(path), "features": len(model.feature_names),
+               "n_training_rows": model.n_training_rows, "n_training_recordings": model.n_training_recordings,
+               "threshold": model.threshold, "training_hash": model.training_hash}
+    lines = [f"Trained {model.task} model '{model.model_name}' on {model.n_training_rows} windows of "
+             f"{model.n_training_recordings} recordings ({len(model.feature_names)} features) -> {path}"]
+    if model.threshold is not None:
+        lines.append(f"  threshold P(cracked) >= {model.threshold:.4f} for a {args.target_false_alarm_rate:.1%} "
+                     f"false-alarm target ({model.info.get('threshold_source')})")
+    emit(summary, args.json, lines)
+    return 0
+
+
+def _cmd_evaluate(args) -> int:
+    model = TrainedModel.load(args.model)
+    result = evaluate(model, table_or_dataset(args.features))
+    summary = result.to_dict()
+    if args.report:
+        paths = write_evaluation_report(result, model, args.report)
+        summary["report"] = str(paths["html"])
+    m = result.metrics
+    lines = [f"Evaluated {model.task} model '{model.model_name}' on {result.n_rows} windows of "
+             f"{result.n_recordings} recordings"]
+    for key in ("roc_auc", "false_alarm_rate", "detection_rate", "a90_95_m", "accuracy", "macro_f1", "mae_m", "r2"):
+        if key in m and m[key] is not None:
+            lines.append(f"  {key:18s} {m[key]:.4g}")
+    if m.get("a90_95_note") and m.get("a90_95_m") is None:
+        lines.append(f"  a90/95 not available: {m['a90_95_note']}")
+    if args.report:
+        lines.append(f"  report written to {summary['report']}")
+    emit(summary, args.json, lines)
+    return 0
+
+
+def add_diagnosis_commands(sub) -> None:
+    """Add ``train`` and ``evaluate`` to a subparsers object."""
+    t = sub.add_parser("train", help="train a detector / severity classifier / depth regressor on a feature table")
+    t.add_argument("features", metavar="DATASET_OR_FEATURES", help="feature table (.parquet/.csv) or dataset folder")
+    t.add_argument("--task", required=True, choices=["detection", "severity", "depth"])
+    t.add_argument("--model", default=None, help="logistic|forest|boosting (linear|forest|boosting for depth)")
+    t.add_argument("--target-false-alarm-rate", type=float, default=0.01, metavar="P")
+    t.add_argument("--feature-columns", nargs="+", default=None, metavar="GLOB",
+                   help="train on the feature columns matching these shell patterns only, e.g. '*_snr__1'")
+    t.add_argument("--output", required=True, metavar="MODEL")
+    t.add_argument("--json", action="store_true")
+    t.set_defaults(func=_cmd_train, option_names={"patterns": "--feature-columns"})
+
+    v = sub.add_parser("evaluate", help="evaluate a trained model on held-out data")
+    v.add_argument("model", metavar="MODEL")
+    v.add_argument("features", metavar="DATASET_OR_FEATURES", help="feature table (.parquet/.csv) or dataset folder")
+    v.add_argument("--report", default=None, metavar="FILE.html", help="HTML report (+ .json beside it)")
+    v.add_argument("--json", action="store_true")
+    v.set_defaults(func=_cmd_evaluate)
+
+

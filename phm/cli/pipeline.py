@@ -1,0 +1,31 @@
+"""``phm run PIPELINE.toml``: a pipeline file end to end (``phm.pipeline``)."""
+
+from __future__ import annotations
+
+import sys
+
+from phm.cli.common import emit
+from phm.pipeline import load_pipeline, run_pipeline
+
+__all__ = ["add_run_command"]
+
+
+def _cmd_run(args) -> int:
+    pipe = load_pipeline(args.pipeline)
+    echo = (lambda m: print(m, file=sys.stderr)) if args.json else print
+    summary = run_pipeline(pipe, force=args.force, echo=echo)
+    lines = [f"Pipeline '{pipe.name}' finished; outputs in {pipe.output}"]
+    lines += [f"  report: {r}" for r in summary["reports"]]
+    emit(summary, args.json, lines)
+    return 0
+
+
+def add_run_command(sub) -> None:
+    """Add ``run`` to a subparsers object."""
+    r = sub.add_parser("run", help="run a pipeline file (cached steps are skipped)")
+    r.add_argument("pipeline", metavar="PIPELINE.toml")
+    r.add_argument("--force", action="store_true", help="rerun every step")
+    r.add_argument("--json", action="store_true")
+    r.set_defaults(func=_cmd_run)
+
+

@@ -1,0 +1,174 @@
+"""``phm stiffness``, ``phm simulate {gearbox,ema,life}``, ``phm crack grow``: the simulator
+from the command line (the jobs themselves are in ``phm.studies.simulation``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from phm.cli.common import Parser, emit, non_negative_float, positive_float
+from phm.studies.simulation import crack_grow_summary, ema_job, gearbox_job, life_job, stiffness_job
+from simulator.api import Scenario
+
+__all__ = ["add_simulate_commands"]
+
+
+def _cmd_stiffness(args) -> int:
+    summary = stiffness_job(args.preset, args.crack_depth, args.method, args.plot)
+    lines = [
+        f"Mesh stiffness, preset '{args.preset}' ({summary['method']}), teeth "
+        + "/".join(map(str, summary["teeth_sun_planet_ring"])),
+        f"  contact ratio           sun-planet {summary['contact_ratio_sun_planet']:.3f}   "
+        f"planet-ring {summary['contact_ratio_planet_ring']:.3f}",
+        f"  mean mesh stiffness     sun-planet {summary['mesh_stiffness_mean_sun_planet_N_per_m']:.4g} N/m   "
+        f"planet-ring {summary['mesh_stiffness_mean_planet_ring_N_per_m']:.4g} N/m",
+        f"  ISO 6336-1 c_gamma b    sun-planet {summary['iso6336_mesh_stiffness_sun_planet_N_per_m']:.4g} N/m   "
+        f"planet-ring {summary['iso6336_mesh_stiffness_planet_ring_N_per_m']:.4g} N/m",
+        f"  critical crack depth    {summary['critical_crack_depth_m'] * 1e3:.3f} mm (root ligament vanishes)",
+    ]
+    if args.crack_depth is not None:
+        lines.append(f"  crack {args.crack_depth * 1e3:.3f} mm: cracked pair stiffness "
+                     f"{summary['cracked_pair_stiffness_ratio']:.3f} x healthy (mean over its contact)")
+    if args.plot:
+        lines.append(f"  plot written to {args.plot}")
+    emit(summary, args.json, lines)
+    return 0
+
+
+def _cmd_simulate_gearbox(args) -> int:
+    summary = gearbox_job(args.preset, args.sun_speed_rpm, args.input_torque_nm, args.duration, args.sample_rate,
+                          args.output, args.crack_depth, args.temperature_c, not args.no_losses, args.plot)
+    out = summary["output"]
+    lines = [
+        f"Gearbox '{args.preset}' at {args.sun_speed_rpm:g} rpm, {args.input_torque_nm:g} N m, "
+        f"crack {args.crack_depth * 1e3:.3f} mm, {args.temperature_c:g} C: {args.duration:g} s at "
+        f"{args.sample_rate:g} Hz (solver step {summary['solver_step_s'] * 1e6:.2f} us)",
+        f"  mean output torque {summary['mean_output_torque_nm']:.4f} N m "
+        f"(ripple {summary['output_torque_peak_to_peak_nm']:.4f} N m p-p), efficiency {summary['efficiency']:.4f}",
+        f"  f_mesh {summary['f_mesh_hz']:.2f} Hz, f_sp {summary['f_sp_hz']:.2f} Hz",
+        f"  signals written to {out} ({summary['columns']} columns)",
+    ]
+    if args.plot:
+        lines.append(f"  plot written to {summary['plot']}")
+    emit(summary, args.json, lines)
+    return 0
+
+
+def _cmd_simulate_ema(args) -> int:
+    scenario = Scenario(mission=args.mission, t_start_s=args.t_start, duration_s=args.duration,
+                        crack_depth_m=args.crack_depth, temperature_c=args.temperature_c, seed=args.seed,
+                        sample_rate_hz=args.sample_rate, preset=args.preset, fidelity=args.fidelity)
+    summary, rec = ema_job(scenario, args.output, args.plot)
+    c = rec.conditions
+    out = summary["output"]
+    lines = [
+        f"Actuator '{args.preset}', mission '{args.mission}' from {args.t_start:g} s ({c['mission_phase']}), "
+        f"{args.duration:g} s at {args.sample_rate:g} Hz, crack {args.crack_depth * 1e3:.3f} mm",
+        f"  motor {c['mean_motor_speed_rpm']:.1f} rpm, output torque {c['mean_output_torque_nm']:.3f} N m, "
+        f"actuator force {c['mean_actuator_force_n']:.0f} N",
+        f"  f_mesh {c['f_mesh_hz']:.2f} Hz, f_sp {c['f_sp_hz']:.2f} Hz",
+        f"  {len(rec.measurements)} sensor channels + {len(rec.truth)} truth channels written to {out}",
+    ]
+    if summary["clipped_channels"]:
+        lines.append(f"  warning: clipped at full scale: {summary['clipped_channels']}")
+    if args.plot:
+        lines.append(f"  plot written to {summary['plot']}")
+    emit(summary, args.json, lines)
+    return 0
+
+
+def _cmd_crack_grow(args) -> int:
+    summary = crack_grow_summary(args.law, args.initial_depth, args.final_depth, args.stress_range_mpa, args.r_ratio,
+                                 args.section_width, args.preset)
+    cyc = summary["cycles"]
+    lines = [f"{args.law} growth {args.initial_depth * 1e3:.3f} -> {args.final_depth * 1e3:.3f} mm at "
+             f"{args.stress_range_mpa:g} MPa, R {args.r_ratio:g} ({args.preset} material)",
+             f"  cycles: {cyc:.6g}" if cyc is not None else "  the crack arrests (below threshold): no finite life",
+             f"  stopped: {summary['reason']} at {summary['a_final_m'] * 1e3:.4f} mm"]
+    emit(summary, args.json, lines)
+    return 0
+
+
+def _cmd_simulate_life(args) -> int:
+    summary = life_job(args.preset, args.seed, args.output, args.snapshots, args.snapshot_duration, args.plot)
+    snap_files, out, traj = summary["snapshots"], Path(args.output), summary["trajectory"]
+    flights = summary["flights_to_failure"]
+    lines = [f"Life of unit seed {args.seed} ({args.preset}): crack {summary['initial_depth_m'] * 1e3:.3f} mm -> "
+             f"{summary['final_depth_m'] * 1e3:.3f} mm, failure: {summary['failure_reason']}",
+             (f"  {flights:.1f} flights ({summary['hours_to_failure']:.0f} FH, {summary['cycles_to_failure']:.4g} cycles)"
+              if flights is not None else "  no failure within the simulated flights (runout)"),
+             f"  {len(snap_files)} snapshot recordings in {out / 'snapshots'}; trajectory in {traj}"]
+    if args.plot:
+        lines.append(f"  plot written to {summary['plot']}")
+    emit(summary, args.json, lines)
+    return 0
+
+
+def add_simulate_commands(sub) -> None:
+    """Add ``stiffness``, ``simulate {gearbox,ema,life}`` and ``crack grow`` to a subparsers object."""
+    p = sub.add_parser("stiffness", help="mesh stiffness of a preset's gear set (healthy / cracked sun tooth)")
+    p.add_argument("--preset", default="thesis", help="parameter preset: thesis or ema (default thesis)")
+    p.add_argument("--crack-depth", type=float, default=None, metavar="METRES",
+                   help="depth of the root crack on one sun tooth [m]")
+    p.add_argument("--method", default="potential_energy", choices=["potential_energy", "kuang_yang"])
+    p.add_argument("--plot", default=None, metavar="FILE.png", help="write the stiffness figure")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_stiffness, option_names={"crack_depth_m": "--crack-depth"})
+
+    sim = sub.add_parser("simulate", help="run the bundled simulator")
+    sim_sub = sim.add_subparsers(dest="what", required=True, parser_class=Parser)
+    g = sim_sub.add_parser("gearbox", help="the gearbox on a bench: torque in, output speed held")
+    g.add_argument("--preset", default="thesis", help="parameter preset: thesis or ema (default thesis)")
+    g.add_argument("--sun-speed-rpm", type=float, required=True, metavar="RPM")
+    g.add_argument("--input-torque-nm", type=float, required=True, metavar="T")
+    g.add_argument("--crack-depth", type=non_negative_float, default=0.0, metavar="METRES")
+    g.add_argument("--temperature-c", type=float, default=20.0, metavar="C")
+    g.add_argument("--duration", type=positive_float, required=True, metavar="S")
+    g.add_argument("--sample-rate", type=positive_float, required=True, metavar="HZ")
+    g.add_argument("--output", required=True, metavar="FILE.csv")
+    g.add_argument("--no-losses", action="store_true", help="switch friction, windage and tare off")
+    g.add_argument("--plot", default=None, metavar="FILE.png", help="traces and output-torque spectrum")
+    g.add_argument("--json", action="store_true", help="print one JSON object")
+    g.set_defaults(func=_cmd_simulate_gearbox)
+
+    e = sim_sub.add_parser("ema", help="the whole actuator over a mission window, measured by its sensors")
+    e.add_argument("--preset", default="ema", help="actuator preset (ema)")
+    e.add_argument("--mission", default="ema_flight", help="mission profile name (datasets/missions)")
+    e.add_argument("--t-start", type=non_negative_float, default=3361.0, metavar="S",
+                   help="mission time of the window's start [s] (default: the approach 0->15 move)")
+    e.add_argument("--crack-depth", type=non_negative_float, default=0.0, metavar="METRES")
+    e.add_argument("--temperature-c", type=float, default=20.0, metavar="C")
+    e.add_argument("--duration", type=positive_float, required=True, metavar="S")
+    e.add_argument("--sample-rate", type=positive_float, default=8000.0, metavar="HZ")
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--fidelity", choices=("quasi_static", "full"), default="quasi_static",
+                   help="gearbox model: quasi-static sun/planet deviations (default) or the full torsional model")
+    e.add_argument("--output", required=True, metavar="FILE.csv")
+    e.add_argument("--plot", default=None, metavar="FILE.png", help="currents, speed, torque and spectrum")
+    e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.set_defaults(func=_cmd_simulate_ema, option_names={"crack_depth_m": "--crack-depth"})
+
+    lf = sim_sub.add_parser("life", help="a run-to-failure crack trajectory with sensor snapshots along it")
+    lf.add_argument("--preset", default="ema")
+    lf.add_argument("--seed", type=int, default=0, help="the unit (material scatter, flights, sensors)")
+    lf.add_argument("--snapshots", type=int, default=20, help="snapshot recordings along the life (default 20)")
+    lf.add_argument("--snapshot-duration", type=non_negative_float, default=0.5, metavar="S",
+                    help="length of each snapshot recording [s] (0: trajectory only)")
+    lf.add_argument("--output", required=True, metavar="DIR")
+    lf.add_argument("--plot", action="store_true", help="crack depth vs flights (DIR/life.png)")
+    lf.add_argument("--json", action="store_true")
+    lf.set_defaults(func=_cmd_simulate_life)
+
+    ck = sub.add_parser("crack", help="the crack-growth model on its own")
+    ck_sub = ck.add_subparsers(dest="what", required=True, parser_class=Parser)
+    cg = ck_sub.add_parser("grow", help="cycles to grow a root crack at constant amplitude")
+    cg.add_argument("--law", choices=["paris", "nasgro"], default="nasgro")
+    cg.add_argument("--initial-depth", type=positive_float, required=True, metavar="M")
+    cg.add_argument("--final-depth", type=positive_float, required=True, metavar="M")
+    cg.add_argument("--stress-range-mpa", type=positive_float, required=True, metavar="S")
+    cg.add_argument("--r-ratio", type=float, default=0.0, metavar="R")
+    cg.add_argument("--section-width", type=positive_float, default=None, metavar="M",
+                    help="edge-crack section width W (default: the preset sun's ISO root chord s_Fn)")
+    cg.add_argument("--preset", default="ema", help="material and tooth of this preset (ema or thesis)")
+    cg.add_argument("--json", action="store_true")
+    cg.set_defaults(func=_cmd_crack_grow)
+

@@ -1,0 +1,36 @@
+"""The error every ``phm`` library function raises for a bad argument, in library terms.
+
+``ParameterError(where, value, rule)`` reads ``"<where>: value <value> <rule>"``, where
+``where`` names the parameter as the library knows it (``ParticleFilter.n_particles``,
+``run_rul.filter``). It is a ``ValueError``; the command line (``phm.cli``) translates
+``parameter`` (the last part of ``where``) to its option name (``--filter``), and nothing
+below the command line knows option names.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NoReturn
+
+__all__ = ["ParameterError", "fail"]
+
+
+class ParameterError(ValueError):
+    """A bad argument: ``where`` (e.g. ``run_rul.filter``), ``value`` and the ``rule`` it breaks."""
+
+    def __init__(self, where: str, value: Any, rule: str):
+        self.where, self.value, self.rule = where, value, rule
+        super().__init__(f"{where}: value {value!r} {rule}")
+
+    @property
+    def parameter(self) -> str:
+        """The parameter's own name: the last dotted part of ``where``."""
+        return self.where.rsplit(".", 1)[-1]
+
+    def renamed(self, where: str) -> str:
+        """The same message with ``where`` replaced (e.g. by an option name)."""
+        return f"{where}: value {self.value!r} {self.rule}"
+
+
+def fail(where: str, value: Any, rule: str) -> NoReturn:
+    """Raise :class:`ParameterError`."""
+    raise ParameterError(where, value, rule)
