@@ -27,6 +27,7 @@ from phm.data import (
     write_recording,
 )
 from phm.data import format as F
+from phm.data.gear_train import GEAR_TRAIN_KEYS, GearTrain
 from phm.data.manifest import entry_from_info, export_csv, read_manifest
 
 
@@ -176,6 +177,59 @@ def test_invalid_channels_and_metadata_are_rejected():
         Channel("x", "V", 0.0, np.zeros(4))
     with pytest.raises(ValueError, match="not JSON-encodable"):
         Recording({"x": Channel("x", "V", 1000.0, np.zeros(4))}, labels={"when": object()})
+
+
+# --------------------------------------------------------------------------------------
+# The gear train (metadata record phm.gear_train)
+# --------------------------------------------------------------------------------------
+
+
+def _metadata_and_messages(path):
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        messages = [(ch.topic, m.log_time, m.data) for _, ch, m in reader.iter_messages(log_time_order=False)]
+    return meta, messages
+
+
+def test_gear_train_round_trip_through_the_mcap_reader(tmp_path, simulated):
+    assert simulated.gear_train == {"sun_teeth": 20, "planet_teeth": 19, "ring_teeth": 58, "n_planets": 3,
+                                    "fixed_member": "ring", "input_member": "sun", "output_member": "carrier",
+                                    "pole_pairs": 4}
+    rec = from_simulated(simulated, "sim-1")
+    write_recording(rec, tmp_path / "sim.mcap")
+    meta, messages = _metadata_and_messages(tmp_path / "sim.mcap")
+    record = meta[F.METADATA_GEAR_TRAIN]
+    assert list(record) == list(GEAR_TRAIN_KEYS)  # complete, in the documented order
+    assert {k: json.loads(v) for k, v in record.items()} == simulated.gear_train
+    assert record["fixed_member"] == '"ring"' and record["sun_teeth"] == "20"  # JSON texts
+    assert read_recording(tmp_path / "sim.mcap").gear_train == simulated.gear_train
+    assert read_info(tmp_path / "sim.mcap").gear_train == simulated.gear_train
+    # only the record is added: the same recording without a gear train has the same messages
+    # and the same other records, and no phm.gear_train record at all
+    rec.gear_train = {}
+    write_recording(rec, tmp_path / "none.mcap")
+    meta_none, messages_none = _metadata_and_messages(tmp_path / "none.mcap")
+    assert messages_none == messages and meta_none == {k: v for k, v in meta.items() if k != F.METADATA_GEAR_TRAIN}
+    assert read_recording(tmp_path / "none.mcap").gear_train == {} == read_info(tmp_path / "none.mcap").gear_train
+    # a partial record is written complete (pole pairs and arrangement filled in)
+    rec.gear_train = {"sun_teeth": 18, "planet_teeth": 18, "ring_teeth": 54, "n_planets": 3}
+    write_recording(rec, tmp_path / "thesis.mcap")
+    assert read_recording(tmp_path / "thesis.mcap").gear_train == GearTrain.thesis().to_metadata()
+
+
+@pytest.mark.parametrize("change, key", [({"ring_teeth": 59}, "ring_teeth"), ({"teeth": 3}, "teeth"),
+                                         ({"fixed_member": "sun"}, "fixed_member"), ({"n_planets": 4}, "n_planets"),
+                                         ({"sun_teeth": "20"}, "sun_teeth")])
+def test_invalid_gear_train_is_refused_before_writing(tmp_path, change, key):
+    rec = bench_recording()
+    rec.gear_train = {**GearTrain.ema().to_metadata(), **change}
+    with pytest.raises(ValueError, match=rf"recording 'bench-1'.*phm.gear_train.*{key}"):
+        write_recording(rec, tmp_path / "x.mcap")
+    assert list(tmp_path.iterdir()) == []
+    rec.gear_train = {"sun_teeth": 20, "planet_teeth": 19, "ring_teeth": 58}
+    with pytest.raises(ValueError, match=r"misses \['n_planets'\]"):
+        encode_recording(rec)
 
 
 def test_failed_write_leaves_no_file(tmp_path, monkeypatch):

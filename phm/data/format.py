@@ -10,7 +10,9 @@ Layout of a file (format version 1):
 - topic ``/preview`` (``phm.data.v1.Preview``): every channel decimated to about
   ``preview_rate_hz`` (plain sample picking, for viewing only), one message per sample.
 - metadata records ``phm.recording`` (format, version, id, channel list), ``phm.labels``,
-  ``phm.conditions``, ``phm.provenance``: every value is a JSON text.
+  ``phm.conditions``, ``phm.provenance`` and ``phm.gear_train`` (the planetary stage, checked
+  with ``phm.data.gear_train.GearTrain`` before anything is written; absent when the recording
+  has none): every value is a JSON text.
 - zstd-compressed chunks, chunk CRCs, summary CRC and data-section CRC all written.
 
 Reading checks the MCAP magic at both ends, the footer, the summary CRC, the data-section CRC
@@ -37,6 +39,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from phm.data import schema as S
+from phm.data.gear_train import GearTrain
 
 __all__ = [
     "FORMAT_NAME",
@@ -45,6 +48,7 @@ __all__ = [
     "METADATA_LABELS",
     "METADATA_CONDITIONS",
     "METADATA_PROVENANCE",
+    "METADATA_GEAR_TRAIN",
     "DEFAULT_BLOCK_SAMPLES",
     "DEFAULT_PREVIEW_RATE_HZ",
     "DataFormatError",
@@ -68,6 +72,7 @@ METADATA_RECORDING = "phm.recording"
 METADATA_LABELS = "phm.labels"
 METADATA_CONDITIONS = "phm.conditions"
 METADATA_PROVENANCE = "phm.provenance"
+METADATA_GEAR_TRAIN = "phm.gear_train"
 DEFAULT_BLOCK_SAMPLES = 4096
 DEFAULT_PREVIEW_RATE_HZ = 1000.0
 DEFAULT_CHUNK_BYTES = 1 << 20
@@ -245,10 +250,13 @@ class Channel:
 
 @dataclass(eq=False)
 class Recording:
-    """The format-side recording: channels, operating conditions, labels and provenance.
+    """The format-side recording: channels, operating conditions, labels, provenance and the
+    gear train.
 
-    ``labels``, ``conditions`` and ``provenance`` are JSON-plain dicts (normalised on
-    construction: tuples become lists, numpy scalars Python numbers)."""
+    ``labels``, ``conditions``, ``provenance`` and ``gear_train`` are JSON-plain dicts
+    (normalised on construction: tuples become lists, numpy scalars Python numbers).
+    ``gear_train`` is the ``phm.gear_train`` record (``phm.data.gear_train.GEAR_TRAIN_KEYS``;
+    checked when written); empty for a file written without one."""
 
     channels: dict[str, Channel]
     conditions: dict[str, Any] = field(default_factory=dict)
@@ -256,6 +264,7 @@ class Recording:
     provenance: dict[str, Any] = field(default_factory=dict)
     recording_id: str = ""
     source: str | None = None  # the file it was read from
+    gear_train: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self):
         if not self.channels:
@@ -270,6 +279,7 @@ class Recording:
         self.conditions = _plain(self.conditions)
         self.labels = _plain(self.labels)
         self.provenance = _plain(self.provenance)
+        self.gear_train = _plain(self.gear_train)
         self.recording_id = str(self.recording_id)
 
     def __getitem__(self, name: str) -> Channel:
@@ -367,6 +377,7 @@ class RecordingInfo:
     provenance: dict[str, Any]
     size_bytes: int
     sha256: str
+    gear_train: dict[str, Any] = field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
@@ -386,7 +397,8 @@ def from_simulated(rec, recording_id: str = "") -> Recording:
     """Convert a ``simulator.api.Recording`` (duck-typed: ``measurements`` of objects with
     ``counts, scale, offset, unit, sample_rate_hz, t0_s, n_clipped, wrap_counts``; ``truth``
     float arrays at ``sample_rate_hz`` from ``t0_s``; ``conditions``, ``labels``,
-    ``provenance`` dicts) to the format's ``Recording``. Counts are kept as they are."""
+    ``provenance``, ``gear_train`` dicts) to the format's ``Recording``. Counts are kept as
+    they are."""
     channels: dict[str, Channel] = {}
     for name, m in rec.measurements.items():
         channels[name] = Channel(name=name, unit=m.unit, sample_rate_hz=m.sample_rate_hz, data=m.counts,
@@ -398,7 +410,7 @@ def from_simulated(rec, recording_id: str = "") -> Recording:
         channels[name] = Channel(name=name, unit=_truth_unit(name), sample_rate_hz=rec.sample_rate_hz,
                                  data=np.asarray(x, dtype=np.float64), role="truth", t0_s=rec.t0_s)
     return Recording(channels, conditions=dict(rec.conditions), labels=dict(rec.labels),
-                     provenance=dict(rec.provenance), recording_id=recording_id)
+                     provenance=dict(rec.provenance), recording_id=recording_id, gear_train=dict(rec.gear_train))
 
 
 # --------------------------------------------------------------------------------------
@@ -423,6 +435,15 @@ def _package_version() -> str:
         return "0+unknown"
 
 
+def _gear_train_record(rec: Recording) -> dict[str, Any] | None:
+    """The ``phm.gear_train`` record to write (``GearTrain.to_metadata``: every key, in order),
+    None when the recording has no gear train; a ValueError naming the key if it is invalid."""
+    if not rec.gear_train:
+        return None
+    where = f"recording {rec.recording_id!r}: Recording.gear_train ({METADATA_GEAR_TRAIN})"
+    return GearTrain.from_metadata(rec.gear_train, where).to_metadata()
+
+
 def encode_recording(rec: Recording, *, block_samples: int = DEFAULT_BLOCK_SAMPLES,
                      preview_rate_hz: float | None = DEFAULT_PREVIEW_RATE_HZ,
                      chunk_bytes: int = DEFAULT_CHUNK_BYTES) -> bytes:
@@ -435,6 +456,7 @@ def encode_recording(rec: Recording, *, block_samples: int = DEFAULT_BLOCK_SAMPL
         raise ValueError(f"block_samples: value {block_samples!r} must be an integer in [16, 1048576]")
     if preview_rate_hz is not None and not (math.isfinite(preview_rate_hz) and preview_rate_hz >= 0):
         raise ValueError(f"preview_rate_hz: value {preview_rate_hz!r} must be >= 0 (0 or None: no preview)")
+    gear_train = _gear_train_record(rec)
     buf = io.BytesIO()
     w = Writer(buf, chunk_size=chunk_bytes, compression=CompressionType.ZSTD, enable_crcs=True,
                enable_data_crcs=True)
@@ -517,6 +539,8 @@ def encode_recording(rec: Recording, *, block_samples: int = DEFAULT_BLOCK_SAMPL
     w.add_metadata(METADATA_LABELS, _encode_dict(rec.labels))
     w.add_metadata(METADATA_CONDITIONS, _encode_dict(rec.conditions))
     w.add_metadata(METADATA_PROVENANCE, _encode_dict(rec.provenance))
+    if gear_train is not None:
+        w.add_metadata(METADATA_GEAR_TRAIN, _encode_dict(gear_train))
     w.finish()
     return buf.getvalue()
 
@@ -656,6 +680,7 @@ class _Parsed:
         self.labels = _decode_dict(meta.get(METADATA_LABELS, {}), METADATA_LABELS, path)
         self.conditions = _decode_dict(meta.get(METADATA_CONDITIONS, {}), METADATA_CONDITIONS, path)
         self.provenance = _decode_dict(meta.get(METADATA_PROVENANCE, {}), METADATA_PROVENANCE, path)
+        self.gear_train = _decode_dict(meta.get(METADATA_GEAR_TRAIN, {}), METADATA_GEAR_TRAIN, path)
         by_name = {}
         for ch in self.summary.channels.values():
             md = ch.metadata
@@ -758,7 +783,7 @@ def read_recording(path, channels: Iterable[str] | None = None, *, expected_sha2
         raise DataFormatError(path, f"missing channel {missing[0]!r} (the file has: {parsed.channel_names})")
     chans = parsed.decode(names)
     return Recording(chans, conditions=parsed.conditions, labels=parsed.labels, provenance=parsed.provenance,
-                     recording_id=parsed.recording_id, source=str(path))
+                     recording_id=parsed.recording_id, source=str(path), gear_train=parsed.gear_train)
 
 
 def read_info(path, *, decode: bool = False, expected_sha256: str | None = None,
@@ -773,4 +798,5 @@ def read_info(path, *, decode: bool = False, expected_sha256: str | None = None,
         parsed.decode(parsed.channel_names)
     return RecordingInfo(path=str(path), recording_id=parsed.recording_id, format_version=parsed.format_version,
                          channels=parsed.infos, labels=parsed.labels, conditions=parsed.conditions,
-                         provenance=parsed.provenance, size_bytes=len(buf), sha256=digest)
+                         provenance=parsed.provenance, size_bytes=len(buf), sha256=digest,
+                         gear_train=parsed.gear_train)

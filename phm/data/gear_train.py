@@ -86,8 +86,11 @@ class GearTrain:
             if value != allowed:
                 raise ValueError(f"{where}: gear train {key} value {value!r} is not supported "
                                  f"(only ring fixed, sun input, carrier output: {key} = {allowed!r})")
-        return cls(*(record[k] for k in ("sun_teeth", "planet_teeth", "ring_teeth", "n_planets")),
-                   record.get("pole_pairs", 4))
+        try:
+            return cls(*(record[k] for k in ("sun_teeth", "planet_teeth", "ring_teeth", "n_planets")),
+                       record.get("pole_pairs", 4))
+        except ValueError as exc:  # a tooth count, the planets or the pole pairs: name the record
+            raise ValueError(f"{where}: {exc}") from None
 
     def to_metadata(self) -> dict[str, Any]:
         """The gear-train record (inverse of :meth:`from_metadata`)."""

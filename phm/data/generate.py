@@ -15,6 +15,7 @@ at the end, lists the complete recordings.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import json
@@ -112,7 +113,7 @@ def build_recording(spec: dict) -> dict:
         rec.conditions.update(spec["conditions"])
         rec.provenance.update({"recipe": spec["recipe"], "recipe_seed": spec["recipe_seed"],
                                "run_index": spec["index"], "run_spec": spec})
-        rec = type(rec)(rec.channels, rec.conditions, rec.labels, rec.provenance, rec.recording_id)
+        rec = dataclasses.replace(rec)  # normalises the updated dicts again (JSON-plain)
         data = encode_recording(rec, **spec["encode"])
         return {"index": spec["index"], "ok": True, "data": data, "seconds": time.perf_counter() - t0}
     except Exception as exc:
