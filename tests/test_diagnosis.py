@@ -26,6 +26,8 @@ def synthetic_table(n_rec=60, windows=8, seed=0, offset_sd=0.0, fingerprint=Fals
         tag = rng.uniform(0, 1)
         for w in range(windows):
             row = {"recording_id": f"r{r:03d}", "label_crack_depth_m": depths[r], "cond_speed_rpm": speed[r],
+                   # a recipe's severity classes: healthy, <= 0.45 mm, <= 0.9 mm, above
+                   "label_severity_index": int(np.searchsorted([0.0, 0.45e-3, 0.9e-3], depths[r], side="left")),
                    "iq__fsp_amp__a": 1e3 * depths[r] + off + rng.normal(0, 0.15),
                    "torque__rms__nm": rng.normal(1, 0.1)}
             if fingerprint:
@@ -39,7 +41,10 @@ def test_feature_columns_exclude_labels_conditions_and_ids():
     assert feature_columns(t) == ["iq__fsp_amp__a", "torque__rms__nm"]
     np.testing.assert_array_equal(targets(t, "detection"), (t.label_crack_depth_m > 0).astype(int))
     sev = targets(t, "severity")
-    assert set(sev[t.label_crack_depth_m == 0]) == {0} and sev.max() <= 3
+    np.testing.assert_array_equal(sev, t.label_severity_index)  # the recipe's classes, as carried
+    assert set(sev[t.label_crack_depth_m == 0]) == {0}
+    with pytest.raises(ValueError, match="labels.severity"):
+        targets(t.drop(columns="label_severity_index"), "severity")
 
 
 def test_group_split_never_leaks_a_recording():

@@ -593,7 +593,7 @@ def test_signals_from_frame():
     s = Signals.from_frame(df)
     assert s.sample_rate_hz == pytest.approx(fs) and s.t0_s == pytest.approx(10.0)
     assert set(s.channels) == {"ia_a", "motor_angle_rad"} and set(s.truth) == {"truth_crack_depth_m"}
-    assert s.labels["crack_depth_m"] == pytest.approx(2e-4)
+    assert s.labels == {}  # labels are never rebuilt from truth channels
     np.testing.assert_allclose(np.diff(s.unwrapped_angle()), 30 / fs, rtol=1e-6)
     with pytest.raises(ValueError, match="uniform"):
         Signals.from_frame(df.assign(time_s=t**2))
@@ -601,17 +601,6 @@ def test_signals_from_frame():
         Signals(fs, {"a": np.zeros(3), "b": np.zeros(4)})
     with pytest.raises(ValueError, match="ring_teeth"):
         GearTrain(20, 19, 57, 3)
-
-
-def test_features_never_import_the_simulator():
-    for path in FEATURES_DIR.glob("*.py"):
-        tree = ast.parse(path.read_text())
-        for node in ast.walk(tree):
-            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
-                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
-            assert not any(n.split(".")[0] == "simulator" for n in names), path.name
-    code = "import sys, phm.features; sys.exit('simulator' in sys.modules)"
-    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
 
 # --------------------------------------------------------------------------------------

@@ -21,22 +21,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from phm.prognosis import (
+from phm.prognosis import CrackPrior, CrackStateSpace, CrackUKF, LoadSpectrum, MeasurementModel, ParticleFilter, RulDistribution
+from phm.prognosis.filters import effective_sample_size, stratified_resample, systematic_resample
+from phm.prognosis.model import calibrate_measurement_noise
+from phm.prognosis.metrics import (
     SUMMARY_KEYS,
-    CrackPrior,
-    CrackStateSpace,
-    CrackUKF,
-    LoadSpectrum,
-    MeasurementModel,
-    ParticleFilter,
-    RulDistribution,
     UnitPredictions,
     alpha_lambda,
     alpha_lambda_curve,
-    calibrate_measurement_noise,
     convergence,
     cumulative_relative_accuracy,
-    effective_sample_size,
     error_convergence,
     evaluate_units,
     interval_coverage,
@@ -45,8 +39,6 @@ from phm.prognosis import (
     relative_accuracy,
     relative_accuracy_at,
     rul_summary,
-    stratified_resample,
-    systematic_resample,
 )
 from phm.prognosis.model import THRESHOLD_NODE_STEP
 from simulator.crack import (

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from phm.prognosis import SUMMARY_KEYS
+from phm.prognosis.metrics import SUMMARY_KEYS
 from phm.report.rul import FLEET_SECTIONS, RUL_SECTIONS
 
 CHROMIUM = "/usr/bin/chromium"

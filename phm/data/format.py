@@ -40,6 +40,7 @@ import numpy as np
 
 from phm.data import schema as S
 from phm.data.gear_train import GearTrain
+from simulator.version import package_version
 
 __all__ = [
     "FORMAT_NAME",
@@ -63,6 +64,7 @@ __all__ = [
     "read_info",
     "atomic_write_bytes",
     "sha256_hex",
+    "json_plain",
     "unit_suffix",
 ]
 
@@ -98,19 +100,19 @@ class DataFormatError(ValueError):
 # --------------------------------------------------------------------------------------
 
 
-def _plain(value: Any) -> Any:
+def json_plain(value: Any) -> Any:
     """A JSON-plain copy: numpy scalars to Python, tuples and arrays to lists, keys to str."""
     if isinstance(value, Mapping):
         out = {}
         for k, v in value.items():
             if not isinstance(k, str):
                 raise ValueError(f"metadata key {k!r} must be a str")
-            out[k] = _plain(v)
+            out[k] = json_plain(v)
         return out
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [json_plain(v) for v in value]
     if isinstance(value, np.ndarray):
-        return [_plain(v) for v in value.tolist()]
+        return [json_plain(v) for v in value.tolist()]
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, Path):
@@ -276,10 +278,10 @@ class Recording:
             if key != ch.name:
                 raise ValueError(f"Recording.channels: key {key!r} differs from the channel name {ch.name!r}")
         self.channels = chans
-        self.conditions = _plain(self.conditions)
-        self.labels = _plain(self.labels)
-        self.provenance = _plain(self.provenance)
-        self.gear_train = _plain(self.gear_train)
+        self.conditions = json_plain(self.conditions)
+        self.labels = json_plain(self.labels)
+        self.provenance = json_plain(self.provenance)
+        self.gear_train = json_plain(self.gear_train)
         self.recording_id = str(self.recording_id)
 
     def __getitem__(self, name: str) -> Channel:
@@ -426,15 +428,6 @@ def _ns(t_s: float) -> int:
     return int(round(t_s * 1e9))
 
 
-def _package_version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("ema-phm")
-    except Exception:  # pragma: no cover
-        return "0+unknown"
-
-
 def _gear_train_record(rec: Recording) -> dict[str, Any] | None:
     """The ``phm.gear_train`` record to write (``GearTrain.to_metadata``: every key, in order),
     None when the recording has no gear train; a ValueError naming the key if it is invalid."""
@@ -534,7 +527,7 @@ def encode_recording(rec: Recording, *, block_samples: int = DEFAULT_BLOCK_SAMPL
         "channels": _dumps(list(rec.channels)),
         "block_samples": str(block_samples),
         "preview_fields": _dumps(preview_fields),
-        "writer": f"phm.data (ema-phm {_package_version()})",
+        "writer": f"phm.data (ema-phm {package_version()})",
     })
     w.add_metadata(METADATA_LABELS, _encode_dict(rec.labels))
     w.add_metadata(METADATA_CONDITIONS, _encode_dict(rec.conditions))

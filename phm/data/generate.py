@@ -30,7 +30,7 @@ from typing import Any, Callable, Iterator
 from phm.data.format import (
     FORMAT_VERSION,
     DataFormatError,
-    _plain,
+    json_plain,
     atomic_write_bytes,
     encode_recording,
     from_simulated,
@@ -38,6 +38,7 @@ from phm.data.format import (
 )
 from phm.data.manifest import DATASET_NAME, MANIFEST_NAME, ManifestEntry, entry_from_info, write_manifest
 from phm.data.recipe import Recipe, load_recipe
+from simulator.version import package_version
 
 __all__ = ["generate", "build_recording", "compute_life", "default_workers", "plan_recipe", "GenerationError"]
 
@@ -54,15 +55,6 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not Linux
         return max(1, os.cpu_count() or 1)
-
-
-def _package_version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("ema-phm")
-    except Exception:  # pragma: no cover
-        return "0+unknown"
 
 
 # --------------------------------------------------------------------------------------
@@ -274,7 +266,7 @@ def _bar(**kw):
 
 
 def _life_key(spec: dict) -> str:
-    blob = json.dumps({"spec": spec, "package_version": _package_version()}, sort_keys=True)
+    blob = json.dumps({"spec": spec, "package_version": package_version()}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 
@@ -321,7 +313,7 @@ def plan_recipe(recipe: Recipe | str | os.PathLike, out_dir=None, *, workers=Non
     recipe = recipe if isinstance(recipe, Recipe) else load_recipe(recipe)
     out_dir = Path(out_dir) if out_dir is not None else Path("data") / recipe.name
     lives = _lives(recipe, out_dir, lambda n: _executor(workers, scheduler, n), progress)
-    return [_plain(s) for s in recipe.plan(lives, package_version=_package_version())]
+    return [json_plain(s) for s in recipe.plan(lives, package_version=package_version())]
 
 
 def _existing_ok(path: Path, spec: dict, old: dict[str, ManifestEntry], root: Path) -> ManifestEntry | None:

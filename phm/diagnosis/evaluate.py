@@ -164,7 +164,7 @@ def evaluate(model: TrainedModel, table: pd.DataFrame, group_col: str = "recordi
     hits per value of the condition ``by`` (``by_condition``, when the table has it). Severity: accuracy, macro F1, confusion. Depth: MAE, RMSE, R^2."""
     if group_col not in table:
         raise ValueError(f"table: column {group_col!r} is required")
-    y = targets(table, model.task, model.severity_bands_m)
+    y = targets(table, model.task)
     n_rec = int(table[group_col].nunique())
     if model.task == "detection":
         score = model.score(table)

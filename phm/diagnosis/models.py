@@ -20,9 +20,10 @@ from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 
 from phm.errors import fail
+from simulator.version import package_version
 
 __all__ = ["TASKS", "MODELS", "TrainedModel", "feature_columns", "select_feature_columns", "targets", "make_pipeline", "train",
-           "table_hash", "DEFAULT_SEVERITY_BANDS_M"]
+           "table_hash", "severity_classes", "SEVERITY_COLUMN"]
 
 TASKS = ("detection", "severity", "depth")
 MODELS = {"detection": ("logistic", "forest", "boosting"), "severity": ("logistic", "forest", "boosting"),
@@ -30,9 +31,9 @@ MODELS = {"detection": ("logistic", "forest", "boosting"), "severity": ("logisti
 META_PREFIXES = ("label_", "cond_", "meta_", "truth_")
 ID_COLUMNS = ("recording_id", "unit_id", "window_index", "window_start_s", "window_end_s")
 DEPTH_COLUMN = "label_crack_depth_m"
-#: Severity classes: 0 healthy, then depth bands (upper edges, m) for the ema sun tooth
-#: (critical depth ~1.4 mm): small <= 0.35 mm, medium <= 0.7 mm, large above.
-DEFAULT_SEVERITY_BANDS_M = (0.35e-3, 0.7e-3)
+#: The severity classes are the recipe's (``[[labels.severity]]``), carried by every recording
+#: as the labels ``severity`` (name) and ``severity_index`` (0, 1, ...): never redefined here.
+SEVERITY_COLUMN, SEVERITY_NAME_COLUMN = "label_severity_index", "label_severity"
 
 
 def feature_columns(table: pd.DataFrame) -> list[str]:
@@ -57,15 +58,27 @@ def _depth(table: pd.DataFrame) -> np.ndarray:
     return table[DEPTH_COLUMN].to_numpy(dtype=float)
 
 
-def targets(table: pd.DataFrame, task: str, severity_bands_m=DEFAULT_SEVERITY_BANDS_M) -> np.ndarray:
-    """detection: cracked (depth > 0); severity: 0 healthy, k = 1 + band index; depth: metres."""
-    depth = _depth(table)
+def severity_classes(table: pd.DataFrame) -> tuple[str, ...]:
+    """The recipe's severity class names by index (``label_severity`` at each
+    ``label_severity_index``; the indices as text where the names are absent)."""
+    if SEVERITY_COLUMN not in table:
+        raise ValueError(f"table: column {SEVERITY_COLUMN!r} is required for the severity task: the recordings "
+                         "carry severity classes only when their recipe defines [[labels.severity]]")
+    idx = table[SEVERITY_COLUMN].to_numpy()
+    names = table[SEVERITY_NAME_COLUMN].to_numpy() if SEVERITY_NAME_COLUMN in table else idx.astype(str)
+    pairs = dict(zip(idx.astype(int).tolist(), map(str, names)))
+    return tuple(pairs.get(i, str(i)) for i in range(max(pairs) + 1))
+
+
+def targets(table: pd.DataFrame, task: str) -> np.ndarray:
+    """detection: cracked (depth > 0); severity: the recipe's class index; depth: metres."""
     if task == "detection":
-        return (depth > 0).astype(int)
+        return (_depth(table) > 0).astype(int)
     if task == "severity":
-        return np.where(depth > 0, 1 + np.searchsorted(np.asarray(severity_bands_m), depth, side="left"), 0)
+        severity_classes(table)  # the column is there
+        return table[SEVERITY_COLUMN].to_numpy(dtype=int)
     if task == "depth":
-        return depth
+        return _depth(table)
     raise ValueError(f"task: value {task!r} must be one of {TASKS}")
 
 
@@ -95,15 +108,6 @@ def table_hash(table: pd.DataFrame) -> str:
     return h.hexdigest()[:16]
 
 
-def _package_version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("ema-phm")
-    except Exception:  # pragma: no cover
-        return "0+unknown"
-
-
 @dataclass
 class TrainedModel:
     """A fitted Pipeline with what it needs to be used honestly later."""
@@ -113,7 +117,7 @@ class TrainedModel:
     pipeline: Pipeline
     feature_names: list[str]
     threshold: float | None
-    severity_bands_m: tuple[float, ...]
+    severity_classes: tuple[str, ...]
     training_hash: str
     package_version: str
     n_training_rows: int
@@ -148,7 +152,7 @@ class TrainedModel:
 
     def metadata(self) -> dict:
         d = {k: v for k, v in asdict(self).items() if k != "pipeline"}
-        d["severity_bands_m"] = list(self.severity_bands_m)
+        d["severity_classes"] = list(self.severity_classes)
         return d
 
     def save(self, path: str | Path) -> Path:
@@ -174,7 +178,8 @@ class TrainedModel:
         if not isinstance(blob, dict) or blob.get("format") != "ema-phm-model-1":
             raise ValueError(f"model: {path} is not an ema-phm model (format tag missing)")
         meta = dict(blob["metadata"])
-        meta["severity_bands_m"] = tuple(meta["severity_bands_m"])
+        meta["severity_classes"] = tuple(meta.pop("severity_classes", ()))
+        meta.pop("severity_bands_m", None)  # files written before the classes came from the recipe
         return cls(pipeline=blob["pipeline"], **meta)
 
 
@@ -209,7 +214,7 @@ def _detection_threshold(pipeline_factory, x, y, groups, target_far: float) -> t
 
 
 def train(table: pd.DataFrame, task: str, model: str | None = None, group_col: str = "recording_id",
-          severity_bands_m=DEFAULT_SEVERITY_BANDS_M, target_false_alarm_rate: float = 0.01,
+          target_false_alarm_rate: float = 0.01,
           random_state: int = 0) -> TrainedModel:
     """Fit the task's Pipeline on the feature table; for detection, choose the threshold for the
     target false-alarm rate from group-aware out-of-fold scores."""
@@ -222,7 +227,7 @@ def train(table: pd.DataFrame, task: str, model: str | None = None, group_col: s
     if not feats:
         raise ValueError("table: has no feature columns (numeric columns other than label_/cond_/meta_/truth_)")
     groups = _groups(table, group_col)
-    y = targets(table, task, severity_bands_m)
+    y = targets(table, task)
     if task != "depth" and len(np.unique(y)) < 2:
         raise ValueError(f"table: the {task} labels have a single class {np.unique(y)}; need healthy and cracked rows")
     x = table[feats]
@@ -233,8 +238,8 @@ def train(table: pd.DataFrame, task: str, model: str | None = None, group_col: s
         threshold, source = _detection_threshold(factory, x, y, groups, target_false_alarm_rate)
         info["threshold_source"] = source
     return TrainedModel(task=task, model_name=model, pipeline=pipe, feature_names=feats, threshold=threshold,
-                        severity_bands_m=tuple(float(b) for b in severity_bands_m), training_hash=table_hash(table),
-                        package_version=_package_version(), n_training_rows=len(table),
+                        severity_classes=severity_classes(table) if task == "severity" else (), training_hash=table_hash(table),
+                        package_version=package_version(), n_training_rows=len(table),
                         n_training_recordings=int(len(np.unique(groups))),
                         created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                         target_false_alarm_rate=target_false_alarm_rate if task == "detection" else None, info=info)

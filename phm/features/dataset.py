@@ -3,7 +3,7 @@
 - :func:`dataset_features` reads the recordings of a dataset folder one at a time (lazily:
   one file in memory at a time; every file's SHA-256 against the manifest and every MCAP CRC
   checked by the ``phm.data`` reader), converts each to a :class:`~phm.features.Signals`
-  (:func:`recording_signals`: sensor channels in physical units named ``<name>_<unit>``,
+  (:meth:`Signals.from_recording`: sensor channels in physical units named ``<name>_<unit>``,
   ``truth_*`` channels kept apart, labels and conditions from the file's metadata,
   ``recording_id`` from the file) and runs the :class:`~phm.features.FeatureExtractor` on it.
   A file that cannot be read is an error naming the file and the reason: it is never skipped.
@@ -13,10 +13,9 @@
 
 Columns added to the extractor's table (module ``transformers``):
 
-- ``label_crack_depth_m`` always when the recording says anything about its crack: the
-  ``crack_depth_m`` label, else the maximum of the ``truth_crack_depth_m`` channel, else 0.0
-  for a recording labelled ``cracked = false`` (NaN for one labelled cracked without a depth;
-  the column is left out only when no recording of the dataset carries any crack label).
+- ``label_<name>`` for every label the recording carries, as written by the recipe and the
+  simulator (``label_crack_depth_m``, ``label_cracked``, ...): labels are never rebuilt from
+  truth channels.
 - ``unit_id``: the actuator a recording belongs to, for splits by unit: the run-to-failure
   label ``unit`` (one physical gearbox along its life), else the sensor unit condition
   ``unit`` (the generator's ``[sensors] units``); absent if neither exists. Run-to-failure
@@ -49,11 +48,15 @@ from typing import Any, Callable, Mapping
 import numpy as np
 import pandas as pd
 
+from tqdm.auto import tqdm
+
+from phm.data.format import DataFormatError, read_info
+from phm.data.manifest import Dataset
 from phm.features.signals import GearTrain, Signals
 from phm.features.transformers import FeatureExtractor, window_bounds
+from simulator.version import package_version
 
-__all__ = ["dataset_features", "table_or_dataset", "recording_signals", "read_feature_table", "write_feature_table",
-           "gear_for_preset", "cache_key", "CACHE_DIR", "LAST_RUN", "BATCH_RECORDINGS", "BATCH_SECONDS"]
+__all__ = ["dataset_features", "table_or_dataset", "read_feature_table", "write_feature_table", "cache_key", "CACHE_DIR", "LAST_RUN", "BATCH_RECORDINGS", "BATCH_SECONDS"]
 
 CACHE_DIR = "features"
 #: Recordings are read one at a time and handed to the extractor in batches of at most this
@@ -68,47 +71,12 @@ _CACHE_FORMAT = "phm.features.cache/1"
 LAST_RUN: dict[str, Any] = {}
 
 
-def gear_for_preset(preset: str | None) -> GearTrain:
-    """The gear train of a simulator preset named in a recording's provenance: ``thesis`` ->
-    ``GearTrain.thesis()`` (18/18/54), anything else (``ema``, unknown, test-bench data) ->
-    ``GearTrain.ema()`` (20/19/58). Strings only: this module never imports the simulator."""
-    return GearTrain.thesis() if preset == "thesis" else GearTrain.ema()
-
-
-def recording_signals(rec) -> Signals:
-    """A ``phm.data.Recording`` as :class:`Signals`: sensor channels in physical units named as
-    in ``Recording.to_frame`` (``ia_a``, ``motor_angle_rad``, ``motor_speed_rad_s``,
-    ``output_torque_nm``, ...), truth channels by name in ``truth``, the file's conditions and
-    labels, ``name = recording_id``, ``t0_s`` from the channels.
-
-    The crack-depth label is completed as described in the module docstring. A recording whose
-    channels do not share one sample rate, length and start is a ValueError naming it."""
-    rate = rec.sample_rate_hz  # raises (naming the recording) without a common time base
-    channels: dict[str, np.ndarray] = {}
-    truth: dict[str, np.ndarray] = {}
-    for ch in rec.channels.values():
-        (channels if ch.role == "sensor" else truth)[ch.frame_column()] = ch.values()
-    if not channels:
-        raise ValueError(f"{rec.source or rec.recording_id}: no sensor channel (only truth channels)")
-    labels = dict(rec.labels)
-    if labels.get("crack_depth_m") is None:
-        if "truth_crack_depth_m" in truth:
-            labels["crack_depth_m"] = float(np.max(truth["truth_crack_depth_m"]))
-        elif "cracked" in labels and labels["cracked"] is not None:
-            labels["crack_depth_m"] = float("nan") if bool(labels["cracked"]) else 0.0
-    if labels.get("unit") is not None and "unit_id" not in labels:
-        labels["unit_id"] = labels["unit"]
-    return Signals(float(rate), channels, dict(rec.conditions), labels, truth, rec.recording_id or None, rec.t0_s)
-
-
 # --------------------------------------------------------------------------------------
 # one dataset -> one table
 # --------------------------------------------------------------------------------------
 
 
 def _open_dataset(dataset_dir, where):
-    from phm.data.manifest import Dataset
-
     ds = Dataset(dataset_dir)  # ValueError naming the folder if it has no (readable) manifest
     if where is None:
         return ds
@@ -132,18 +100,16 @@ def _check_params(extractor_params: Mapping[str, Any]) -> None:
 
 
 def _dataset_gear(ds, gear):
-    """The gear train to use: ``gear`` if given, else from the first recording's provenance."""
+    """The gear train to use: ``gear`` if given, else the first recording's gear-train
+    metadata (every other recording must carry the same: checked as they are read)."""
     if gear is not None:
         if not isinstance(gear, GearTrain):
             raise ValueError(f"gear: value {gear!r} must be a phm.features.GearTrain (or None: from the dataset)")
         return gear, "given"
     if not len(ds):
-        return GearTrain.ema(), "default"
-    from phm.data.format import read_info
-
-    info = read_info(ds.directory / ds.entries[0].path)
-    preset = info.provenance.get("preset")
-    return gear_for_preset(preset), f"preset {preset!r}" if preset else "default (no preset in the provenance)"
+        return GearTrain.ema(), "default (empty dataset)"
+    first = ds.directory / ds.entries[0].path
+    return GearTrain.from_metadata(read_info(first).gear_train, str(first)), "recording metadata"
 
 
 def _merge(frames: list[pd.DataFrame]) -> pd.DataFrame:
@@ -160,9 +126,8 @@ def dataset_features(dataset_dir, gear: GearTrain | None = None, window_s: float
                      where: Mapping[str, Any] | Callable | None = None, **extractor_params) -> pd.DataFrame:
     """The feature table of a dataset folder: one row per analysed window of every recording.
 
-    ``gear``: the gear train; None (default) takes it from the recordings' provenance
-    (``preset = "thesis"`` -> ``GearTrain.thesis()``, otherwise ``GearTrain.ema()``), and a
-    dataset mixing presets is a ValueError. ``window_s`` / ``overlap``: windows inside each
+    ``gear``: the gear train; None (default) takes it from the recordings' gear-train
+    metadata (a recording without one, or a dataset mixing gear trains, is a ValueError). ``window_s`` / ``overlap``: windows inside each
     recording (None: each recording is one window). ``progress``: tqdm bar on stderr over the
     recordings (True: always, None: only on a terminal, False: none). ``where``: a mapping of
     criteria for ``Dataset.filter`` (e.g. ``{"window": ["approach", "pbit"]}``) or a callable
@@ -174,8 +139,6 @@ def dataset_features(dataset_dir, gear: GearTrain | None = None, window_s: float
     got. Columns: the extractor's (``recording_id``, window bookkeeping, ``<channel>__<feature>
     __<unit>`` features, ``label_*``, ``cond_*``) plus ``unit_id`` and ``source_path``
     (module docstring)."""
-    from phm.data.format import DataFormatError
-
     t_start = time.perf_counter()
     _check_params(extractor_params)
     ds = _open_dataset(dataset_dir, where)
@@ -187,11 +150,8 @@ def dataset_features(dataset_dir, gear: GearTrain | None = None, window_s: float
     entries = ds.entries
     bar = None
     if progress is not False:
-        from tqdm.auto import tqdm
-
         bar = tqdm(total=n, desc="features", unit="rec", disable=None if progress is None else False)
     frames: list[pd.DataFrame] = []
-    presets: dict[str, str] = {}
     pending: list[tuple[Signals, Any]] = []
     recorded = 0.0
 
@@ -227,13 +187,10 @@ def dataset_features(dataset_dir, gear: GearTrain | None = None, window_s: float
             except DataFormatError as exc:
                 raise DataFormatError(exc.path, f"{exc.reason} (recording {i + 1} of {n} in {ds.directory}; "
                                                 f"`phm dataset verify {ds.directory}` checks every file)") from None
-            preset = rec.provenance.get("preset")
-            if preset is not None:
-                presets.setdefault(str(preset), entry.path)
-                if len(presets) > 1 and gear_source != "given":
-                    raise ValueError(f"{ds.directory}: recordings of different presets {presets} (first file of each); "
-                                     "pass gear= explicitly or split the dataset")
-            sig = recording_signals(rec)
+            sig = Signals.from_recording(rec)
+            if gear_source != "given" and sig.gear_train != gear:
+                raise ValueError(f"{ds.directory}: recording {entry.path} has the gear train {sig.gear_train} but "
+                                 f"{entries[0].path} has {gear}; pass gear= explicitly or split the dataset")
             del rec
             pending.append((sig, entry))
             recorded += sig.duration_s
@@ -245,8 +202,8 @@ def dataset_features(dataset_dir, gear: GearTrain | None = None, window_s: float
             bar.close()
     table = _merge(frames)
     if len(table) and "label_crack_depth_m" not in table:
-        warnings.warn(f"{ds.directory}: no recording carries a crack label (crack_depth_m, cracked or "
-                      "truth_crack_depth_m): the table has no label_crack_depth_m", RuntimeWarning)
+        warnings.warn(f"{ds.directory}: no recording carries a crack_depth_m label: the table has no "
+                      "label_crack_depth_m", RuntimeWarning)
     LAST_RUN.clear()
     LAST_RUN.update(recordings=n, recorded_seconds=recorded, seconds=time.perf_counter() - t_start, cached=False,
                     cache=None, gear=asdict(gear), gear_source=gear_source)
@@ -306,15 +263,6 @@ def _code_fingerprint() -> str:
     return h.hexdigest()
 
 
-def _package_version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("ema-phm")
-    except Exception:  # pragma: no cover
-        return "0+unknown"
-
-
 def _plain(v):
     if isinstance(v, (tuple, list)):
         return [_plain(x) for x in v]
@@ -332,7 +280,7 @@ def cache_key(gear: GearTrain, window_s, overlap, extractor_params: Mapping[str,
     params = {k: _plain(v) for k, v in sorted(fx.get_params().items()) if k != "progress"}
     params["window_s"] = None if window_s is None else float(window_s)
     params["overlap"] = float(overlap)
-    doc = {"format": _CACHE_FORMAT, "params": params, "package_version": _package_version(),
+    doc = {"format": _CACHE_FORMAT, "params": params, "package_version": package_version(),
            "code": _code_fingerprint()}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest(), doc
 

@@ -56,6 +56,8 @@ class Signals:
     name : identifier of the recording (``recording_id`` column); defaults to its index in
         the list given to ``transform``.
     t0_s : time of the first sample.
+    gear_train : the recording's planetary stage (from its ``phm.gear_train`` metadata), or
+        None when the caller gives the gear to the feature extractor.
     """
 
     sample_rate_hz: float
@@ -65,6 +67,7 @@ class Signals:
     truth: dict[str, np.ndarray] = field(default_factory=dict)
     name: str | None = None
     t0_s: float = 0.0
+    gear_train: GearTrain | None = None
 
     def __post_init__(self):
         if not (self.sample_rate_hz > 0 and math.isfinite(self.sample_rate_hz)):
@@ -83,6 +86,8 @@ class Signals:
                 d[k] = a
         if not self.channels:
             raise ValueError("Signals.channels: at least one channel is needed")
+        if self.gear_train is not None and not isinstance(self.gear_train, GearTrain):
+            raise ValueError(f"Signals.gear_train: value {self.gear_train!r} must be a GearTrain or None")
 
     @property
     def n_samples(self) -> int:
@@ -99,13 +104,13 @@ class Signals:
     @classmethod
     def from_frame(cls, df, sample_rate_hz: float | None = None, *, conditions: Mapping | None = None,
                    labels: Mapping | None = None, name: str | None = None, time_column: str = "time_s",
-                   channels: list[str] | None = None) -> "Signals":
+                   channels: list[str] | None = None, gear_train: GearTrain | None = None) -> "Signals":
         """From a DataFrame with a ``time_s`` column and channel columns in physical units.
 
-        ``truth_*`` columns go to ``truth`` (labels only). Non-numeric columns are skipped.
-        ``sample_rate_hz`` defaults to 1 / median(diff(time_s)). ``channels`` selects columns
-        (default: every other numeric column). If ``labels`` has no ``crack_depth_m`` and the
-        frame has ``truth_crack_depth_m``, its maximum becomes ``labels['crack_depth_m']``.
+        ``truth_*`` columns go to ``truth`` (never to a feature or a label). Non-numeric
+        columns are skipped. ``sample_rate_hz`` defaults to 1 / median(diff(time_s)).
+        ``channels`` selects columns (default: every other numeric column). ``labels`` are
+        kept as given.
         """
         from pandas.api.types import is_numeric_dtype
 
@@ -127,8 +132,41 @@ class Signals:
             missing = [c for c in channels if c not in chans]
             if missing:
                 raise ValueError(f"Signals.from_frame: channels {missing} not in the frame")
-        lab = dict(labels or {})
-        if "crack_depth_m" not in lab and "truth_crack_depth_m" in truth:
-            lab["crack_depth_m"] = float(np.max(truth["truth_crack_depth_m"]))
         t0 = float(t[0]) if t is not None and t.size else 0.0
-        return cls(float(sample_rate_hz), chans, dict(conditions or {}), lab, truth, name, t0)
+        return cls(float(sample_rate_hz), chans, dict(conditions or {}), dict(labels or {}), truth, name, t0,
+                   gear_train)
+
+    @classmethod
+    def from_recording(cls, rec) -> "Signals":
+        """A recording as Signals: a ``phm.data.Recording`` (read from a dataset) or a simulator
+        recording (``simulator.simulate(...)``), told apart by their attributes (this module
+        never imports the simulator).
+
+        Sensor channels in physical units named ``<name>_<unit>`` (``ia_a``,
+        ``motor_angle_rad``, ``motor_speed_rad_s``, ``output_torque_nm``, ...), truth channels
+        in ``truth``, the recording's conditions and labels as written (plus ``unit_id``, the
+        same value as a ``unit`` label), ``name`` its ``recording_id``, and its gear train
+        (``GearTrain.from_metadata``; a recording without one is a ValueError saying what to
+        add). A ``phm.data.Recording`` whose channels do not share one sample rate, length and
+        start is a ValueError naming it."""
+        if hasattr(rec, "channels"):  # phm.data.Recording
+            rate = rec.sample_rate_hz  # raises (naming the recording) without a common time base
+            name, where = rec.recording_id or None, rec.source or rec.recording_id or "recording"
+            channels: dict[str, np.ndarray] = {}
+            truth: dict[str, np.ndarray] = {}
+            for ch in rec.channels.values():
+                (channels if ch.role == "sensor" else truth)[ch.frame_column()] = ch.values()
+            if not channels:
+                raise ValueError(f"{where}: no sensor channel (only truth channels)")
+            t0 = rec.t0_s
+        else:  # simulator.api.Recording
+            frame = rec.to_frame()
+            rate, name, where, t0 = rec.sample_rate_hz, None, "simulated recording", rec.t0_s
+            truth = {c: frame[c].to_numpy(dtype=float) for c in frame.columns if c.startswith("truth_")}
+            channels = {c: frame[c].to_numpy(dtype=float) for c in frame.columns
+                        if c != "time_s" and not c.startswith("truth_")}
+        labels = dict(rec.labels)
+        if labels.get("unit") is not None and "unit_id" not in labels:
+            labels["unit_id"] = labels["unit"]
+        return cls(float(rate), channels, dict(rec.conditions), labels, truth, name, t0,
+                   GearTrain.from_metadata(rec.gear_train, where))

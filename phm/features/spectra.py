@@ -34,7 +34,7 @@ HANN_ENBW_BINS = 1.5
 _WINDOWS: dict[int, tuple[np.ndarray, float]] = {}
 
 
-def _hann(n: int) -> tuple[np.ndarray, float]:
+def hann_window(n: int) -> tuple[np.ndarray, float]:
     """Periodic Hann window of n points and sum(w^2), memoised for a few recent lengths."""
     w = _WINDOWS.get(n)
     if w is None:
@@ -85,7 +85,7 @@ def power_spectrum(x: np.ndarray, sample_rate_hz: float) -> PowerSpectrum:
     n = x.size
     if n < 8:
         raise ValueError(f"power_spectrum: need at least 8 samples, got {n}")
-    w, s2 = _hann(n)
+    w, s2 = hann_window(n)
     X = sfft.rfft((x - x.mean()) * w)
     p = (X.real * X.real + X.imag * X.imag) * (2.0 / (n * s2))
     p[0] *= 0.5
@@ -100,7 +100,7 @@ def amplitude_spectrum(x: np.ndarray, sample_rate_hz: float) -> tuple[np.ndarray
     amplitude A on a bin reads A. Returns (freqs_hz, amplitude); resolution fs / n."""
     x = np.asarray(x, dtype=float)
     n = x.size
-    w, _ = _hann(n)
+    w, _ = hann_window(n)
     X = sfft.rfft((x - x.mean()) * w)
     a = np.abs(X) * (2.0 / np.sum(w))
     a[0] *= 0.5

@@ -71,7 +71,7 @@ from phm.features.orders import (AngleResampler, band_limit, fine_samples_per_pe
 from phm.features.signals import GearTrain, Signals
 import scipy.fft as sfft
 
-from phm.features.spectra import _hann as _hann_window, power_spectrum
+from phm.features.spectra import hann_window as _hann_window, power_spectrum
 from phm.features.tsa import band_envelope, decompose_tsa
 
 __all__ = ["FeatureDef", "SpectralFeatures", "CurrentSignatureFeatures", "OrderFeatures", "GearMetricsFeatures",

@@ -231,7 +231,7 @@ def _normalised(weights) -> np.ndarray:
     return w / w.sum()
 
 
-def _select(w: np.ndarray, positions: np.ndarray) -> np.ndarray:
+def select_by_weight(w: np.ndarray, positions: np.ndarray) -> np.ndarray:
     cs = np.cumsum(w)
     cs[-1] = 1.0  # guard against round-off: every position finds an index
     return np.minimum(np.searchsorted(cs, positions, side="right"), w.size - 1)
@@ -246,14 +246,14 @@ def systematic_resample(weights, rng: np.random.Generator) -> np.ndarray:
     """
     w = _normalised(weights)
     n = w.size
-    return _select(w, (rng.random() + np.arange(n)) / n)
+    return select_by_weight(w, (rng.random() + np.arange(n)) / n)
 
 
 def stratified_resample(weights, rng: np.random.Generator) -> np.ndarray:
     """Stratified resampling: one position uniform in each stratum [i/N, (i+1)/N)."""
     w = _normalised(weights)
     n = w.size
-    return _select(w, (rng.random(n) + np.arange(n)) / n)
+    return select_by_weight(w, (rng.random(n) + np.arange(n)) / n)
 
 
 _RESAMPLERS: dict[str, Callable] = {"systematic": systematic_resample, "stratified": stratified_resample}
@@ -270,7 +270,7 @@ def effective_sample_size(weights) -> float:
 # --------------------------------------------------------------------------------------
 
 
-def _check_cycles(cycles) -> float:
+def check_cycles(cycles) -> float:
     if isinstance(cycles, bool) or not np.isscalar(cycles) or not np.isfinite(cycles) or cycles < 0.0:
         fail("cycles_since_last", cycles, "must be a finite number of cycles >= 0")
     return float(cycles)
@@ -341,7 +341,7 @@ def _mean_sd(x: np.ndarray, w: np.ndarray) -> tuple[float, float]:
     return m, math.sqrt(max(float(np.dot(w, (x - m) ** 2)), 0.0))
 
 
-def _weighted_stats(x: np.ndarray, w: np.ndarray) -> dict:
+def weighted_stats(x: np.ndarray, w: np.ndarray) -> dict:
     order = np.argsort(x)
     xs, cw = x[order], np.cumsum(w[order])
     pos = cw - 0.5 * w[order]
@@ -429,7 +429,7 @@ class ParticleFilter(RulEstimator):
     def update(self, observation: float | None, cycles_since_last: float = 0.0,
                spectrum: LoadSpectrum | None = None) -> None:
         z = self._check_observation(observation)
-        cycles = _check_cycles(cycles_since_last)
+        cycles = check_cycles(cycles_since_last)
         spec = self._spectrum(spectrum, need=cycles > 0.0 or z is not None)
         if cycles > 0.0:
             res = self.model.propagate(self.a, self.log10_c, cycles, spec, self.rng, log_dk0=self.log_dk0)
@@ -501,11 +501,11 @@ class ParticleFilter(RulEstimator):
 
     def state_summary(self) -> dict:
         w = self.weights
-        out = {"depth_m": _weighted_stats(self.a, w), "log10_c": _weighted_stats(self.log10_c, w),
+        out = {"depth_m": weighted_stats(self.a, w), "log10_c": weighted_stats(self.log10_c, w),
                "ess": self.ess, "n_resamples": self.n_resamples, "time_cycles": self.time_cycles,
                "failed_fraction": float(w[self.failed].sum())}
         if self.log_dk0 is not None:
-            out["log_dk0"] = _weighted_stats(self.log_dk0, w)
+            out["log_dk0"] = weighted_stats(self.log_dk0, w)
         return out
 
 
@@ -626,7 +626,7 @@ class CrackUKF(RulEstimator):
     def update(self, observation: float | None, cycles_since_last: float = 0.0,
                spectrum: LoadSpectrum | None = None) -> None:
         z = self._check_observation(observation)
-        cycles = _check_cycles(cycles_since_last)
+        cycles = check_cycles(cycles_since_last)
         spec = self._spectrum(spectrum, need=cycles > 0.0 or z is not None)
         if cycles > 0.0:
             self.ukf.Q = self._process_cov(cycles, spec)

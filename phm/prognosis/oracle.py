@@ -34,7 +34,7 @@ import numpy as np
 
 from phm.errors import fail
 
-from phm.prognosis.filters import RulDistribution, RulEstimator, _check_cycles, _select, _weighted_stats
+from phm.prognosis.filters import RulDistribution, RulEstimator, check_cycles, select_by_weight, weighted_stats
 from phm.prognosis.model import CrackPrior, CrackStateSpace, LoadSpectrum
 
 __all__ = ["GridPosterior"]
@@ -173,7 +173,7 @@ class GridPosterior(RulEstimator):
     def update(self, observation: float | None, cycles_since_last: float = 0.0,
                spectrum: LoadSpectrum | None = None) -> None:
         z = self._check_observation(observation)
-        cycles = _check_cycles(cycles_since_last)
+        cycles = check_cycles(cycles_since_last)
         spec = self._spectrum(spectrum, need=cycles > 0.0 or z is not None)
         if z is not None and self.model.warn_if_beyond_threshold(z, spec):
             self.failure_observed = True
@@ -193,7 +193,7 @@ class GridPosterior(RulEstimator):
         w = self.weights
         if self.model.flight_cv > 0.0:
             n = self.n_rul_samples  # systematic draws: E[count_i] = n w_i
-            idx, w = _select(w, (rng.random() + np.arange(n)) / n), None
+            idx, w = select_by_weight(w, (rng.random() + np.arange(n)) / n), None
         else:
             idx = np.flatnonzero(w > 0.0)
             w = w[idx]
@@ -204,11 +204,11 @@ class GridPosterior(RulEstimator):
 
     def state_summary(self) -> dict:
         w = self.weights
-        out = {"depth_m": _weighted_stats(self.a, w), "log10_c": _weighted_stats(self.log10_c, w),
-               "initial_depth_m": _weighted_stats(np.exp(self.x[0]), w), "n_nodes": int(w.size),
+        out = {"depth_m": weighted_stats(self.a, w), "log10_c": weighted_stats(self.log10_c, w),
+               "initial_depth_m": weighted_stats(np.exp(self.x[0]), w), "n_nodes": int(w.size),
                "n_regrids": self.n_regrids, "time_cycles": self.time_cycles,
                "failed_fraction": float(w[self.failed].sum())}
         if self.dim == 3:
-            out["log_dk0"] = _weighted_stats(self.log_dk0, w)
+            out["log_dk0"] = weighted_stats(self.log_dk0, w)
         return out
 

@@ -90,7 +90,7 @@ from phm.errors import fail
 from phm.data import Dataset
 from phm.data.recipe import derive_seed, load_recipe
 from phm.diagnosis import TrainedModel
-from phm.features import GearTrain, Signals, extract_features
+from phm.features import Signals, extract_features
 from phm.prognosis.filters import CrackUKF, ParticleFilter
 from phm.prognosis.metrics import UnitPredictions
 from phm.prognosis.model import (CrackPrior, CrackStateSpace, LoadSpectrum, MeasurementModel,
@@ -371,7 +371,7 @@ class FleetObservations:
         table = pd.DataFrame(rows)
         sigma = None
         if depth_model_path is not None:
-            est = _depth_model_estimates(ds, [e for e in entries], depth_model_path, scenario.preset, progress)
+            est = _depth_model_estimates(ds, entries, depth_model_path)
             table["depth_estimate_m"] = table["recording_id"].map(est).astype(float)
             bad = table["depth_estimate_m"].isna()
             if bad.any():
@@ -431,25 +431,24 @@ def _dataset_scenario(d: Path):
     return LifeScenario(**kw), notes
 
 
-def _depth_model_estimates(ds, entries, model_path, preset: str, progress: bool) -> dict[str, float]:
+def _depth_model_estimates(ds, entries, model_path) -> dict[str, float]:
     """recording_id -> mean predicted depth over the recording's feature windows."""
     p = Path(model_path)
     if not p.is_file():
-        fail("FleetObservations.from_dataset.depth_model_path", str(model_path), "does not exist (train a depth regressor on a feature table first)")
+        fail("FleetObservations.from_dataset.depth_model_path", str(model_path),
+             "does not exist (train a depth regressor on a feature table first)")
     model = TrainedModel.load(p)
     if model.task != "depth":
-        fail("FleetObservations.from_dataset.depth_model_path", str(model_path), f"is a {model.task!r} model; a 'depth' regressor is needed")
-    gear = GearTrain.thesis() if preset == "thesis" else GearTrain.ema()
+        fail("FleetObservations.from_dataset.depth_model_path", str(model_path),
+             f"is a {model.task!r} model; a 'depth' regressor is needed")
     out: dict[str, float] = {}
     for e in entries:
-        rec = ds.read(e)
-        sig = Signals.from_frame(rec.to_frame(), rec.sample_rate_hz, conditions=rec.conditions, labels=rec.labels,
-                                 name=e.recording_id)
+        sig = Signals.from_recording(ds.read(e))
         with warnings.catch_warnings():
             # short records and all-NaN feature columns warn per recording (features, imputer)
             warnings.simplefilter("ignore", RuntimeWarning)
             warnings.simplefilter("ignore", UserWarning)
-            table = extract_features([sig], gear, progress=False)
+            table = extract_features([sig], sig.gear_train, progress=False)
             if len(table):
                 out[e.recording_id] = float(np.mean(model.predict(table)))
     return out
