@@ -5,11 +5,7 @@ table contract, and a realistic check on two short simulated recordings."""
 
 from __future__ import annotations
 
-import ast
 import math
-import pathlib
-import subprocess
-import sys
 import warnings
 
 import numpy as np
@@ -30,7 +26,6 @@ from phm.features.spectra import power_spectrum, welch_psd
 from phm.features.tsa import band_envelope, decompose_tsa
 
 GEARS = {"ema": GearTrain.ema(), "thesis": GearTrain.thesis()}
-FEATURES_DIR = pathlib.Path(__file__).resolve().parents[1] / "phm" / "features"
 
 
 # --------------------------------------------------------------------------------------
