@@ -37,6 +37,10 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 import numpy as np
+import pandas as pd
+from mcap.writer import CompressionType, Writer
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
 
 from phm.data import schema as S
 from phm.data.gear_train import GearTrain
@@ -336,8 +340,6 @@ class Recording:
         """pandas DataFrame: ``time_s``, then each channel in physical units: sensor channels
         as ``<name>_<unit>`` (as the simulator's frames: ``ia_a``, ``motor_speed_rad_s``), truth
         channels by name. The channels must share a time base."""
-        import pandas as pd
-
         names = list(self.channels) if channels is None else list(channels)
         chans = [self[n] for n in names]
         base = self._uniform()
@@ -443,8 +445,6 @@ def encode_recording(rec: Recording, *, block_samples: int = DEFAULT_BLOCK_SAMPL
     """The MCAP bytes of a recording (deterministic: the same recording gives the same bytes).
 
     ``preview_rate_hz`` None (or 0) writes no preview topic."""
-    from mcap.writer import CompressionType, Writer
-
     if isinstance(block_samples, bool) or not isinstance(block_samples, int) or not 16 <= block_samples <= 1 << 20:
         raise ValueError(f"block_samples: value {block_samples!r} must be an integer in [16, 1048576]")
     if preview_rate_hz is not None and not (math.isfinite(preview_rate_hz) and preview_rate_hz >= 0):
@@ -632,9 +632,6 @@ class _Parsed:
     """An opened, structurally validated file: summary, channels, metadata."""
 
     def __init__(self, buf: bytes, path):
-        from mcap.exceptions import McapError
-        from mcap.reader import make_reader
-
         self.path = path
         self.buf = buf
         _check_structure(buf, path)
@@ -704,8 +701,6 @@ class _Parsed:
                                              f"{exc})") from None
 
     def decode(self, names: list[str]) -> dict[str, Channel]:
-        from mcap.exceptions import McapError
-
         path = self.path
         infos = {n: self.infos[n] for n in names}
         arrays, filled = {}, {}

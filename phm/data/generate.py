@@ -27,6 +27,12 @@ import traceback
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
+from tqdm import tqdm
+import multiprocessing as mp
+import threading
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import as_completed
+
 from phm.data.format import (
     FORMAT_VERSION,
     DataFormatError,
@@ -36,8 +42,11 @@ from phm.data.format import (
     from_simulated,
     read_info,
 )
-from phm.data.manifest import DATASET_NAME, MANIFEST_NAME, ManifestEntry, entry_from_info, write_manifest
+from phm.data.manifest import DATASET_NAME, MANIFEST_NAME, ManifestEntry, entry_from_info, read_manifest, write_manifest
 from phm.data.recipe import Recipe, load_recipe
+from simulator.api import Scenario, simulate
+from simulator.ema import DEFAULT_FIDELITY, actuator_gearbox_model, ema_actuator
+from simulator.life import LifeScenario, simulate_life
 from simulator.version import package_version
 
 __all__ = ["generate", "build_recording", "compute_life", "default_workers", "plan_recipe", "GenerationError"]
@@ -67,8 +76,6 @@ def _actuator_and_model(preset: str, fidelity: str | None = None):
     """The preset's actuator and its gearbox model (stiffness tables), built once per process
     instead of once per recording; the model is stateless between runs, so the results are
     bit-identical to ``simulate``'s own (tested)."""
-    from simulator.ema import DEFAULT_FIDELITY, actuator_gearbox_model, ema_actuator
-
     if preset != "ema":  # pragma: no cover - the recipe allows only "ema"
         raise ValueError(f"preset: value {preset!r} must be 'ema'")
     actuator = ema_actuator()
@@ -77,8 +84,6 @@ def _actuator_and_model(preset: str, fidelity: str | None = None):
 
 def _simulate(scenario: dict):
     """The simulator call of one run (a seam for tests)."""
-    from simulator.api import Scenario, simulate
-
     actuator, model = _actuator_and_model(scenario["preset"], scenario.get("fidelity"))
     return simulate(Scenario(**scenario), actuator=actuator, model=model)
 
@@ -115,8 +120,6 @@ def build_recording(spec: dict) -> dict:
 
 def compute_life(spec: dict) -> dict:
     """One unit's life trajectory (``simulator.life.simulate_life``) at its snapshot points."""
-    from simulator.life import LifeScenario, simulate_life
-
     kw = {"preset": spec["preset"], "mission": spec["mission"], "seed": spec["seed"],
           "snapshot_points": tuple(spec["snapshot_points"]), "max_flights": spec["max_flights"]}
     if spec.get("dynamic_load_factor") is not None:
@@ -159,10 +162,6 @@ class _Serial:
 
 class _Pool:
     def __init__(self, workers: int, warm: Callable[[], None] | None = None):
-        import multiprocessing as mp
-        import threading
-        from concurrent.futures import ProcessPoolExecutor
-
         # fork when this process has a single thread (safe): the workers inherit the imported
         # simulator and the warmed-up model instead of each importing and building them;
         # otherwise (threads of a Dask client, a progress monitor...) spawn fresh processes.
@@ -175,8 +174,6 @@ class _Pool:
             self.ex.submit(int).result()  # start the workers now, before any other thread exists
 
     def map_unordered(self, fn, items):
-        from concurrent.futures import as_completed
-
         futs = {self.ex.submit(fn, item): i for i, item in enumerate(items)}
         try:
             for f in as_completed(futs):
@@ -233,8 +230,7 @@ class _Dask:
 
 
 def _warm_simulator() -> None:
-    import simulator.api  # noqa: F401  (imported once, inherited by forked workers)
-
+    """Build the default model once in the parent, inherited by forked workers."""
     _actuator_and_model("ema")
 
 
@@ -257,8 +253,6 @@ def _executor(workers: int | None, scheduler, n_jobs: int, warm: Callable[[], No
 def _bar(**kw):
     """A tqdm progress bar (ETA included) without tqdm's monitor thread, so that the process
     stays single-threaded and the next local pool can still fork."""
-    from tqdm import tqdm
-
     class _Bar(tqdm):
         monitor_interval = 0
 
@@ -334,8 +328,6 @@ def _existing_ok(path: Path, spec: dict, old: dict[str, ManifestEntry], root: Pa
 
 
 def _old_manifest(out_dir: Path) -> dict[str, ManifestEntry]:
-    from phm.data.manifest import read_manifest
-
     try:
         return {e.path: e for e in read_manifest(out_dir)}
     except ValueError:

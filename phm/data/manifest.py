@@ -14,6 +14,9 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any, Callable, Iterable, Iterator
+from tqdm import tqdm
+import pandas as pd
+import io
 
 from phm.data.format import (
     FORMAT_VERSION,
@@ -152,8 +155,6 @@ def scan_files(directory) -> tuple[list[Path], list[Path]]:
 def _progress(iterable, total: int, desc: str, enabled: bool | None):
     if enabled is False:
         return iterable
-    from tqdm import tqdm
-
     return tqdm(iterable, total=total, desc=desc, unit="file", disable=None if enabled is None else False,
                 leave=False)
 
@@ -327,8 +328,6 @@ class Dataset:
         """The manifest as a pandas DataFrame: one row per recording, file columns, then the
         labels and the conditions as columns (a condition whose name is also a label is
         prefixed ``conditions.``)."""
-        import pandas as pd
-
         lab, _ = self.keys()
         rows = []
         for e in self.entries:
@@ -407,8 +406,6 @@ def export_csv(directory, output=None, *, progress: bool | None = False) -> dict
     channels in physical units, truth channels; full float precision) plus ``OUT/recordings.csv``
     (one row per recording: file columns, labels, conditions). Default OUT: ``DIR/csv``.
     Files are checksum-verified before export; bad ones are reported and skipped."""
-    import io
-
     directory = Path(directory)
     ds = Dataset(directory)
     out = Path(output) if output is not None else directory / "csv"
@@ -434,8 +431,6 @@ def export_csv(directory, output=None, *, progress: bool | None = False) -> dict
         for k, v in e.conditions.items():
             row[f"conditions.{k}" if k in lab else k] = v
         rows.append(row)
-    import pandas as pd
-
     buf = io.StringIO()
     pd.DataFrame(rows).to_csv(buf, index=False)
     index = out / "recordings.csv"

@@ -18,6 +18,7 @@ from sklearn.linear_model import LogisticRegression, Ridge
 from sklearn.model_selection import GroupKFold
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
+import joblib
 
 from phm.errors import fail
 from simulator.version import package_version
@@ -157,8 +158,6 @@ class TrainedModel:
 
     def save(self, path: str | Path) -> Path:
         """joblib file (the Pipeline and metadata) plus a readable ``.json`` sidecar."""
-        import joblib
-
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp")
@@ -169,8 +168,6 @@ class TrainedModel:
 
     @classmethod
     def load(cls, path: str | Path) -> "TrainedModel":
-        import joblib
-
         try:
             blob = joblib.load(path)
         except Exception as exc:

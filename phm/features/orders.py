@@ -38,6 +38,9 @@ from __future__ import annotations
 
 import math
 import numpy as np
+import scipy.fft as sfft
+
+from phm.features.spectra import amplitude_spectrum
 
 __all__ = ["monotonic_angle", "synchronous_detrend", "AngleResampler", "time_synchronous_average", "order_spectrum",
            "segment_speeds", "fine_samples_per_period", "band_limit"]
@@ -59,8 +62,6 @@ def fine_samples_per_period(samples_per_period: int, periods_per_s_min: float, s
 def band_limit(x_period: np.ndarray, samples_per_period: int) -> np.ndarray:
     """One period sampled finely -> ``samples_per_period`` samples with the orders at and above
     samples_per_period / 2 removed (ideal low-pass in orders, by FFT truncation)."""
-    import scipy.fft as sfft
-
     n = x_period.size
     if n == samples_per_period:
         return x_period
@@ -164,8 +165,6 @@ def order_spectrum(x: np.ndarray, angle_rad: np.ndarray, sample_rate_hz: float, 
     amplitude-corrected (a line of amplitude A on an order bin reads A). Returns (orders,
     amplitude, n_revolutions), orders up to ``max_order`` (default: all below the grid's
     Nyquist order); resolution 1 / n_revolutions orders."""
-    from phm.features.spectra import amplitude_spectrum
-
     ang, _ = monotonic_angle(angle_rad, wrapped)
     sp = segment_speeds(ang, sample_rate_hz)
     w_min = float(np.min(sp)) if sp.size else 0.0

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
+from pandas.api.types import is_numeric_dtype
 
 from phm.data.gear_train import CharacteristicFrequencies, GearTrain
 
@@ -112,8 +113,6 @@ class Signals:
         ``channels`` selects columns (default: every other numeric column). ``labels`` are
         kept as given.
         """
-        from pandas.api.types import is_numeric_dtype
-
         t = df[time_column].to_numpy(dtype=float) if time_column in df.columns else None
         if sample_rate_hz is None:
             if t is None:

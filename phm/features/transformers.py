@@ -63,6 +63,8 @@ from typing import Iterable, Sequence
 import numpy as np
 import pandas as pd
 from sklearn.base import BaseEstimator, TransformerMixin
+from sklearn.exceptions import NotFittedError
+from tqdm.auto import tqdm
 
 from phm.features import metrics as M
 from phm.features.mcsa import dq_currents
@@ -873,8 +875,6 @@ class _WindowedFeatures(TransformerMixin, BaseEstimator):
         baseline = None
         if cfg.na4_baseline and "metrics" in cfg.families:
             if not hasattr(self, "na4_baseline_variance_"):
-                from sklearn.exceptions import NotFittedError
-
                 raise NotFittedError("na4_baseline=True: call fit() on healthy training recordings first")
             baseline = self.na4_baseline_variance_
         defs = self._definitions(cfg)
@@ -886,8 +886,6 @@ class _WindowedFeatures(TransformerMixin, BaseEstimator):
         cond_keys: dict[str, None] = {}
         it = recs
         if cfg.progress:
-            from tqdm.auto import tqdm
-
             it = tqdm(recs, desc="features", unit="rec")
         for i, sig in enumerate(it):
             bounds = window_bounds(sig.n_samples, sig.sample_rate_hz, cfg.window_s, cfg.overlap)
