@@ -9,6 +9,7 @@ import hashlib
 import json
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -257,8 +258,6 @@ def test_parquet_per_recording_with_jitter_is_resampled(thesis_import, sources, 
 
 def spec_dict(**changes):
     """The CSV spec as a dict, with tables replaced (None removes a key)."""
-    import tomllib
-
     d = tomllib.loads(CSV_SPEC)
     for key, value in changes.items():
         table, _, leaf = key.rpartition(".")
@@ -437,3 +436,12 @@ def test_features_use_the_imported_gear_train(thesis_import):
     table = dataset_features(thesis_import[0], progress=False, channels=("motor_speed_rad_s",), families=("spectral",))
     ratio = GearTrain.thesis().frequencies(1.0).f_sp_hz  # f_sp / f_sun = N (1 - 1/i) = 2.25 for 18/18/54
     np.testing.assert_allclose(table["est_f_sp_hz"] / table["est_f_sun_hz"], ratio, rtol=1e-12)
+
+
+def test_the_user_guide_example_spec_is_valid():
+    text = (ROOT / "docs" / "user-guide.md").read_text().split("## Your own recordings", 1)[1]
+    toml = text.split("```toml\n", 1)[1].split("```", 1)[0]
+    spec = import_spec_from_dict(tomllib.loads(toml))
+    assert [c.name for c in spec.channels] == ["ia", "ib", "ic", "motor_angle", "motor_speed", "output_torque"]
+    assert spec.gear_train == GearTrain.thesis().to_metadata() and spec.time_unit == "ms"
+    assert spec.channels[-1].factor == 0.01 and spec.recordings["run-07"]["conditions"] == {"note": "torque sensor re-seated"}
