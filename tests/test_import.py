@@ -4,7 +4,6 @@ with jitter), one CSV table with a recording column and one Parquet file per rec
 different gear train declared in the spec. Then the real ``phm features`` / ``train`` /
 ``evaluate`` commands on an import."""
 
-import argparse
 import hashlib
 import json
 import subprocess
@@ -16,11 +15,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from phm.cliutil import Parser, run
+from phm.cli import main
 from phm.data import Dataset, read_recording, verify_dataset
-from phm.data.cli import add_dataset_commands
 from phm.data.gear_train import GearTrain
-from phm.data.import_cli import add_import_command
 from phm.data.importer import JITTER_TOLERANCE, import_recordings, import_spec_from_dict, load_import_spec
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -368,12 +365,8 @@ def test_source_and_output_errors(sources, ema_import, tmp_path):
 
 
 def phm(argv) -> int:
-    """The ``phm dataset ...`` commands with ``import`` mounted, as the CLI package will."""
-    parser = Parser(prog="phm")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
-    ds = add_dataset_commands(sub)
-    add_import_command(next(a for a in ds._actions if isinstance(a, argparse._SubParsersAction)))
-    return run(parser.parse_args(argv))
+    """The ``phm`` command in this process."""
+    return main([str(a) for a in argv])
 
 
 def test_import_command(sources, tmp_path, capsys):
@@ -428,8 +421,6 @@ def test_features_train_evaluate_on_an_import(ema_import, tmp_path):
     assert e["n_recordings"] == 4 and "roc_auc" in e and "detection_rate" in e
 
 
-@pytest.mark.xfail(strict=True, reason="DEPENDS ON THE GEAR-TRAIN READING: phm.features does not read phm.gear_train "
-                                       "yet (it falls back to the ema preset); remove this mark when it does")
 def test_features_use_the_imported_gear_train(thesis_import):
     from phm.features.dataset import dataset_features
 

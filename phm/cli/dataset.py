@@ -1,4 +1,4 @@
-"""``phm dataset ...``: generate, info, verify, index, export.
+"""``phm dataset ...``: generate, import, info, verify, index, export.
 
 Mounted into the main parser with ``add_dataset_commands(sub)``.
 
@@ -15,6 +15,7 @@ from pathlib import Path
 
 from phm.cli.common import emit, positive_int
 from phm.data.generate import GenerationError, generate
+from phm.data.importer import import_recordings, load_import_spec
 from phm.data.manifest import Dataset, dataset_summary, export_csv, rebuild_manifest, verify_dataset
 
 __all__ = ["add_dataset_commands"]
@@ -120,13 +121,46 @@ def _cmd_export(args) -> int:
 # --------------------------------------------------------------------------------------
 
 
+def _import_lines(s: dict) -> list[str]:
+    gt = s["gear_train"]
+    lines = [f"Imported {s['n_recordings']} recordings into {s['output']} ({s['recorded_seconds']:g} recorded "
+             f"seconds, {s['seconds']:.1f} s); manifest {s['manifest']}",
+             f"  gear train: {gt['sun_teeth']}/{gt['planet_teeth']}/{gt['ring_teeth']} teeth, {gt['n_planets']} "
+             f"planets, {gt['pole_pairs']} pole pairs",
+             "  channels:"]
+    lines += [f"    {c['name']} [{c['unit']}] <- column {c['column']!r} [{c['source_unit']}] x {c['factor']:.6g}"
+              for c in s["channels"]]
+    lines.append(f"  time: {s['n_resampled']} of {s['n_recordings']} recordings resampled onto a uniform grid "
+                 f"(largest time-step jitter {100 * s['max_time_jitter_fraction']:.3g} % of a sample period)")
+    return lines
+
+
+def _cmd_import(args) -> int:
+    summary = import_recordings(args.source, args.output, load_import_spec(args.spec)).to_dict()
+    print(json.dumps(summary, indent=2, allow_nan=True) if args.json else "\n".join(_import_lines(summary)))
+    return 0
+
+
+def _add_import_command(sub) -> None:
+    p = sub.add_parser(
+        "import", help="import your own CSV / Parquet recordings into a dataset folder",
+        description="Recordings from CSV or Parquet files (one per recording, or tables with a recording column) "
+                    "into MCAP files with a manifest, as the spec describes: channels, units, timing, gear train, "
+                    "labels (docs/user-guide.md, 'Your own recordings').")
+    p.add_argument("source", metavar="SRC", help="a .csv / .parquet file or a folder of them")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder (new or empty)")
+    p.add_argument("--spec", required=True, metavar="SPEC.toml", help="the import spec")
+    p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
+    p.set_defaults(func=_cmd_import)
+
+
 def add_dataset_commands(subparsers) -> argparse.ArgumentParser:
     """Add ``dataset {generate,info,verify,index,export}`` to a subparsers object; each leaf sets
     ``func`` (returns the exit code; raises ValueError on bad input)."""
     ds = subparsers.add_parser("dataset", help="generate, inspect, verify and export datasets (MCAP files)",
                                description="Datasets: one MCAP file per recording plus manifest.jsonl "
                                            "(docs/dataset-format.md).")
-    sub = ds.add_subparsers(dest="dataset_command", required=True, metavar="{generate,info,verify,index,export}")
+    sub = ds.add_subparsers(dest="dataset_command", required=True, metavar="{generate,import,info,verify,index,export}")
 
     g = sub.add_parser("generate", help="generate (or complete) the dataset of a recipe")
     g.add_argument("recipe", metavar="RECIPE.toml", help="dataset recipe, e.g. datasets/quickstart.toml")
@@ -139,6 +173,7 @@ def add_dataset_commands(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     g.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
     g.set_defaults(func=_cmd_generate)
+    _add_import_command(sub)
 
     for name, what, func in (("info", "what a dataset holds: counts, channels, labels, conditions", _cmd_info),
                              ("verify", "check every checksum and read every file", _cmd_verify),

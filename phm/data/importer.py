@@ -42,7 +42,6 @@ from phm.data.format import (
     FORMAT_VERSION,
     Channel,
     Recording,
-    _package_version,
     atomic_write_bytes,
     encode_recording,
     read_info,
@@ -50,7 +49,8 @@ from phm.data.format import (
 )
 from phm.data.gear_train import GearTrain
 from phm.data.manifest import DATASET_NAME, MANIFEST_NAME, entry_from_info, write_manifest
-from phm.data.recipe import _Ctx
+from phm.data.spec import SpecContext
+from simulator.version import package_version
 
 __all__ = ["import_recordings", "load_import_spec", "import_spec_from_dict", "ImportSpec", "ChannelSpec",
            "ImportSummary", "UNITS", "CHANNEL_UNITS", "JITTER_TOLERANCE", "MAX_GAP_SAMPLES", "RATE_TOLERANCE"]
@@ -156,7 +156,7 @@ def load_import_spec(path) -> ImportSpec:
 
 def import_spec_from_dict(data: dict, where: str = "spec", source_text: str = "") -> ImportSpec:
     """Validate a parsed import spec; ``where`` names it in the errors."""
-    c = _Ctx(where)
+    c = SpecContext(where)
     c.table(data, "", _TOP)
     source = c.table(data.get("source", {}), "source", ("recording_column", "time_column", "time_unit",
                                                         "sample_rate_hz"))
@@ -207,7 +207,7 @@ def _check_given_once(spec: ImportSpec, kind: str) -> None:
                          "(contradictory: give it in one place)")
 
 
-def _channel_spec(c: _Ctx, name: str, table: Any) -> ChannelSpec:
+def _channel_spec(c: SpecContext, name: str, table: Any) -> ChannelSpec:
     prefix = f"channels.{name}"
     c.table(table, prefix, ("column", "unit", "scale"))
     target = CHANNEL_UNITS[name]
@@ -226,7 +226,7 @@ def _gear_train(data: dict, where: str) -> dict[str, Any]:
     return GearTrain.from_metadata(data.get("gear_train"), f"{where}: key 'gear_train'").to_metadata()
 
 
-def _any_table(c: _Ctx, data: dict, key: str, prefix: str = "") -> dict:
+def _any_table(c: SpecContext, data: dict, key: str, prefix: str = "") -> dict:
     """``data[key]`` (default empty): a table with keys of the user's choosing."""
     value = data.get(key, {})
     if not isinstance(value, dict):
@@ -234,18 +234,18 @@ def _any_table(c: _Ctx, data: dict, key: str, prefix: str = "") -> dict:
     return value
 
 
-def _values(c: _Ctx, data: dict, kind: str, prefix: str = "") -> dict[str, Any]:
+def _values(c: SpecContext, data: dict, kind: str, prefix: str = "") -> dict[str, Any]:
     full = f"{prefix}.{kind}" if prefix else kind
     table = _any_table(c, data, kind, prefix)
     return {k: _checked(kind, k, v, f"{c.where}: key '{full}.{k}'") for k, v in table.items()}
 
 
-def _columns(c: _Ctx, data: dict, key: str) -> dict[str, str]:
+def _columns(c: SpecContext, data: dict, key: str) -> dict[str, str]:
     table = _any_table(c, data, key)
     return {k: c.string(table, k, key) for k in table}
 
 
-def _per_recording(c: _Ctx, data: dict) -> dict[str, dict[str, dict[str, Any]]]:
+def _per_recording(c: SpecContext, data: dict) -> dict[str, dict[str, dict[str, Any]]]:
     out = {}
     for rid, table in _any_table(c, data, "recordings").items():
         prefix = f"recordings.{rid}"
@@ -444,7 +444,7 @@ def _recordings(files: list[Path], root: Path, spec: ImportSpec) -> Iterator[_Im
                 values = _numeric(rows, ch.column, f"channels.{ch.name}.column", spec, where) * ch.factor
                 channels[ch.name] = Channel(ch.name, ch.project_unit, tb.sample_rate_hz,
                                             _on_grid(values, tb, ch.project_unit == "rad"), t0_s=tb.t0_s)
-            provenance = {"importer": "phm.data.importer", "package_version": _package_version(),
+            provenance = {"importer": "phm.data.importer", "package_version": package_version(),
                           "source_file": rel, "source_sha256": digest, "spec_sha256": spec.sha256,
                           "source_rows": len(rows), "resampled": tb.resampled,
                           "max_time_jitter_fraction": tb.jitter,

@@ -28,7 +28,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import itertools
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,110 +35,18 @@ from typing import Any
 
 import numpy as np
 
+from phm.data.spec import SpecContext
+
 __all__ = ["Recipe", "Window", "Band", "SeverityClass", "LifeUnit", "RunToFailure", "Labels", "load_recipe",
            "recipe_from_dict", "derive_seed", "MODES"]
 
 MODES = ("grid", "random", "run_to_failure")
-_REQUIRED = object()
 
 
 def derive_seed(seed: int, stream: int, index: int) -> int:
     """A 53-bit seed (exact in any JSON reader) from ``SeedSequence(seed, spawn_key=(stream, index))``."""
     state = np.random.SeedSequence(seed, spawn_key=(stream, index)).generate_state(2, np.uint32)
     return (int(state[0]) | (int(state[1]) << 32)) & ((1 << 53) - 1)
-
-
-# --------------------------------------------------------------------------------------
-# Validation helpers: every error names the file and the dotted key
-# --------------------------------------------------------------------------------------
-
-
-class _Ctx:
-    def __init__(self, where: str):
-        self.where = where
-
-    def fail(self, key: str, value: Any, rule: str):
-        raise ValueError(f"{self.where}: key {key!r}: value {value!r} {rule}")
-
-    def table(self, data: Any, key: str, allowed: tuple[str, ...]) -> dict:
-        if not isinstance(data, dict):
-            self.fail(key, data, "must be a table")
-        unknown = [k for k in data if k not in allowed]
-        if unknown:
-            full = f"{key}.{unknown[0]}" if key else unknown[0]
-            raise ValueError(f"{self.where}: unknown key {full!r} (allowed in {'[' + key + ']' if key else 'the top level'}"
-                             f": {', '.join(allowed)})")
-        return data
-
-    def get(self, d: dict, key: str, prefix: str, default=_REQUIRED, doc: str = ""):
-        full = f"{prefix}.{key}" if prefix else key
-        if key not in d:
-            if default is _REQUIRED:
-                raise ValueError(f"{self.where}: key {full!r} is required{' (' + doc + ')' if doc else ''}")
-            return default, full
-        return d[key], full
-
-    def number(self, d: dict, key: str, prefix: str = "", default=_REQUIRED, *, lo=None, hi=None,
-               lo_open=False, unit="", integer=False, doc="") -> Any:
-        value, full = self.get(d, key, prefix, default, doc)
-        if value is default and default is not _REQUIRED:
-            return value
-        return self.check_number(full, value, lo=lo, hi=hi, lo_open=lo_open, unit=unit, integer=integer)
-
-    def check_number(self, full, value, *, lo=None, hi=None, lo_open=False, unit="", integer=False):
-        u = f" {unit}" if unit else ""
-        if integer:
-            if isinstance(value, bool) or not isinstance(value, int):
-                self.fail(full, value, "must be an integer")
-        elif isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.fail(full, value, "must be a number")
-        if not math.isfinite(value):
-            self.fail(full, value, "must be finite")
-        if lo is not None and (value <= lo if lo_open else value < lo):
-            self.fail(full, value, f"must be {'>' if lo_open else '>='} {lo}{u}")
-        if hi is not None and value > hi:
-            self.fail(full, value, f"must be <= {hi}{u}")
-        return value if integer else float(value)
-
-    def string(self, d: dict, key: str, prefix: str = "", default=_REQUIRED, *, choices=None, doc="") -> Any:
-        value, full = self.get(d, key, prefix, default, doc)
-        if value is default and default is not _REQUIRED:
-            return value
-        if not isinstance(value, str):
-            self.fail(full, value, "must be a string")
-        if choices is not None and value not in choices:
-            self.fail(full, value, f"must be one of {list(choices)}")
-        if choices is None and not value.strip():
-            self.fail(full, value, "must not be empty")
-        return value
-
-    def boolean(self, d: dict, key: str, prefix: str = "", default=_REQUIRED) -> Any:
-        value, full = self.get(d, key, prefix, default)
-        if value is default and default is not _REQUIRED:
-            return value
-        if not isinstance(value, bool):
-            self.fail(full, value, "must be true or false")
-        return value
-
-    def numbers(self, d: dict, key: str, prefix: str = "", default=_REQUIRED, *, what="grid", **kw) -> Any:
-        value, full = self.get(d, key, prefix, default)
-        if value is default and default is not _REQUIRED:
-            return value
-        if not isinstance(value, list):
-            self.fail(full, value, "must be a list of numbers")
-        if not value:
-            raise ValueError(f"{self.where}: key {full!r}: the list is empty (a {what} needs at least one value)")
-        return tuple(self.check_number(f"{full}[{i}]", v, **kw) for i, v in enumerate(value))
-
-    def tables(self, d: dict, key: str, prefix: str = "", default=_REQUIRED) -> Any:
-        value, full = self.get(d, key, prefix, default)
-        if value is default and default is not _REQUIRED:
-            return value
-        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
-            self.fail(full, value, "must be an array of tables ([[...]])")
-        if not value:
-            raise ValueError(f"{self.where}: key {full!r}: the array is empty (at least one entry is needed)")
-        return value
 
 
 # --------------------------------------------------------------------------------------
@@ -410,7 +317,7 @@ def recipe_from_dict(data: dict, where: str = "recipe", source_text: str = "") -
     from simulator.missions import MISSIONS, mission
     from simulator.params import PRESETS
 
-    c = _Ctx(where)
+    c = SpecContext(where)
     c.table(data, "", _TOP)
     name = c.string(data, "name", doc="the dataset name, used in file names")
     if not all(ch.isalnum() or ch in "-_" for ch in name):
@@ -613,7 +520,7 @@ def recipe_from_dict(data: dict, where: str = "recipe", source_text: str = "") -
                   run_to_failure=rtf, fidelity=fidelity, oversampling=oversampling, source_text=source_text)
 
 
-def _required_table(c: _Ctx, data: dict, key: str) -> Any:
+def _required_table(c: SpecContext, data: dict, key: str) -> Any:
     if key not in data:
         raise ValueError(f"{c.where}: [{key}] is required")
     return data[key]
