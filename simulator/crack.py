@@ -31,7 +31,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from simulator.geometry import involute
-from simulator.params import _spec, _Validated
+from simulator.validation import Validated, field_spec
 
 __all__ = [
     "CrackGrowthMaterial",
@@ -106,32 +106,32 @@ def _check_positive(name: str, x) -> float:
 
 
 @dataclass(frozen=True)
-class CrackGrowthMaterial(_Validated):
+class CrackGrowthMaterial(Validated):
     """NASGRO (eq. 4.40-4.43) and Paris constants; K in MPa sqrt(m), rates in m/cycle."""
 
-    nasgro_c: float = field(default=1.701e-10, metadata=_spec(
+    nasgro_c: float = field(default=1.701e-10, metadata=field_spec(
         0.0, 1e-3, "m/cycle", "NASGRO C", lo_open=True))
-    nasgro_n: float = field(default=3.35, metadata=_spec(0.0, 10.0, "-", "NASGRO n", lo_open=True))
-    nasgro_p: float = field(default=0.5, metadata=_spec(0.0, 5.0, "-", "NASGRO threshold exponent p"))
-    nasgro_q: float = field(default=1.0, metadata=_spec(0.0, 5.0, "-", "NASGRO instability exponent q"))
-    delta_k0_mpa_sqrt_m: float = field(default=2.86, metadata=_spec(
+    nasgro_n: float = field(default=3.35, metadata=field_spec(0.0, 10.0, "-", "NASGRO n", lo_open=True))
+    nasgro_p: float = field(default=0.5, metadata=field_spec(0.0, 5.0, "-", "NASGRO threshold exponent p"))
+    nasgro_q: float = field(default=1.0, metadata=field_spec(0.0, 5.0, "-", "NASGRO instability exponent q"))
+    delta_k0_mpa_sqrt_m: float = field(default=2.86, metadata=field_spec(
         0.0, 100.0, "MPa sqrt(m)", "threshold range dK_0 at R = 0"))
-    constraint_alpha: float = field(default=1.5, metadata=_spec(
+    constraint_alpha: float = field(default=1.5, metadata=field_spec(
         1.0, 3.0, "-", "plane-stress/strain constraint factor alpha (1 stress, 3 strain)"))
-    k_c_mpa_sqrt_m: float = field(default=74.72, metadata=_spec(
+    k_c_mpa_sqrt_m: float = field(default=74.72, metadata=field_spec(
         0.0, None, "MPa sqrt(m)", "fracture toughness K_c", lo_open=True))
-    c_th: float = field(default=1.5, metadata=_spec(0.0, 5.0, "-", "threshold coefficient C_th"))
-    smax_over_sigma0: float = field(default=0.9, metadata=_spec(
+    c_th: float = field(default=1.5, metadata=field_spec(0.0, 5.0, "-", "threshold coefficient C_th"))
+    smax_over_sigma0: float = field(default=0.9, metadata=field_spec(
         0.0, 1.0, "-", "maximum stress over flow stress S_max/sigma_0"))
-    intrinsic_crack_m: float = field(default=1e-3, metadata=_spec(
+    intrinsic_crack_m: float = field(default=1e-3, metadata=field_spec(
         0.0, 0.01, "m", "intrinsic crack length a_0 of the short-crack threshold"))
-    initial_crack_m: float = field(default=1e-3, metadata=_spec(
+    initial_crack_m: float = field(default=1e-3, metadata=field_spec(
         0.0, 0.1, "m", "initial crack depth", lo_open=True))
-    paris_c: float = field(default=1.701e-10, metadata=_spec(
+    paris_c: float = field(default=1.701e-10, metadata=field_spec(
         0.0, 1e-3, "m/cycle", "Paris C", lo_open=True))
-    paris_n: float = field(default=3.35, metadata=_spec(0.0, 10.0, "-", "Paris n", lo_open=True))
+    paris_n: float = field(default=3.35, metadata=field_spec(0.0, 10.0, "-", "Paris n", lo_open=True))
 
-    def _check(self) -> None:
+    def check_rules(self) -> None:
         if not self.delta_k0_mpa_sqrt_m < self.k_c_mpa_sqrt_m:
             raise ValueError(
                 f"CrackGrowthMaterial.delta_k0_mpa_sqrt_m: value {self.delta_k0_mpa_sqrt_m!r} "
@@ -392,7 +392,7 @@ def root_stress_pa(tooth_force_n, face_width_m: float, module_m: float, y_f: flo
 
 
 @dataclass(frozen=True)
-class WheelerRetardation(_Validated):
+class WheelerRetardation(Validated):
     """Wheeler (1972) overload retardation, with an underload reset (ours).
 
     Wheeler, O.E., "Spectrum loading and crack growth", J. Basic Eng. 94 (1972) 181-186:
@@ -403,14 +403,14 @@ class WheelerRetardation(_Validated):
     to the constant-amplitude rate at once (the simple rule; it never accelerates beyond it).
     """
 
-    yield_strength_pa: float = field(default=1000e6, metadata=_spec(
+    yield_strength_pa: float = field(default=1000e6, metadata=field_spec(
         1e6, 1e10, "Pa", "yield strength sigma_y (estimate: carburized-steel core)", lo_open=True))
-    shaping_exponent: float = field(default=1.5, metadata=_spec(
+    shaping_exponent: float = field(default=1.5, metadata=field_spec(
         0.0, 10.0, "-", "Wheeler shaping exponent m (estimate)", lo_open=True))
-    plastic_zone_factor: float = field(default=1.0 / (2.0 * math.pi), metadata=_spec(
+    plastic_zone_factor: float = field(default=1.0 / (2.0 * math.pi), metadata=field_spec(
         0.0, 1.0, "-", "beta in r = beta (K_max/sigma_y)^2: 1/(2 pi) plane stress, 1/(6 pi) plane strain",
         lo_open=True))
-    underload_r_ratio: float = field(default=-0.5, metadata=_spec(
+    underload_r_ratio: float = field(default=-0.5, metadata=field_spec(
         None, 0.0, "-", "cycles with R at or below this reset the overload zone"))
 
 

@@ -42,7 +42,8 @@ import numpy as np
 from simulator import gearbox as G
 from simulator.gearbox import FULL, QUASI_STATIC
 from simulator.missions import FlapLinkage, MissionProfile
-from simulator.params import GearboxParameters, _spec, _Validated, preset
+from simulator.params import GearboxParameters, preset
+from simulator.validation import Validated, field_spec
 
 __all__ = [
     "MotorParameters",
@@ -59,15 +60,17 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class MotorParameters(_Validated):
+class MotorParameters(Validated):
     """Surface-magnet PMSM, 270 V winding (sheet section 1, WITTENSTEIN premo 2D)."""
 
-    pole_pairs: int = field(default=4, metadata={**_spec(1, 50, "-", "pole pairs"), "integer": True})
-    phase_resistance_ohm: float = field(default=1.86, metadata=_spec(0.0, 100.0, "ohm", "R_ph at 20 C", lo_open=True))
-    inductance_h: float = field(default=3.7e-3, metadata=_spec(0.0, 1.0, "H", "L_d = L_q", lo_open=True))
-    flux_linkage_wb: float = field(default=61.3e-3, metadata=_spec(0.0, 10.0, "Wb", "PM flux linkage psi_m", lo_open=True))
+    pole_pairs: int = field(default=4, metadata=field_spec(1, 50, "-", "pole pairs", integer=True))
+    phase_resistance_ohm: float = field(
+        default=1.86, metadata=field_spec(0.0, 100.0, "ohm", "R_ph at 20 C", lo_open=True))
+    inductance_h: float = field(default=3.7e-3, metadata=field_spec(0.0, 1.0, "H", "L_d = L_q", lo_open=True))
+    flux_linkage_wb: float = field(
+        default=61.3e-3, metadata=field_spec(0.0, 10.0, "Wb", "PM flux linkage psi_m", lo_open=True))
     copper_temperature_coefficient_per_k: float = field(
-        default=0.0039, metadata=_spec(0.0, 0.01, "1/K", "resistance rise per kelvin"))
+        default=0.0039, metadata=field_spec(0.0, 0.01, "1/K", "resistance rise per kelvin"))
 
     @property
     def torque_constant_nm_per_a_peak(self) -> float:
@@ -79,10 +82,10 @@ class MotorParameters(_Validated):
 
 
 @dataclass(frozen=True)
-class InverterParameters(_Validated):
+class InverterParameters(Validated):
     """Average-model two-level inverter with SVPWM (linear range |v| <= V_dc / sqrt(3))."""
 
-    bus_voltage_v: float = field(default=270.0, metadata=_spec(10.0, 1000.0, "V", "DC bus voltage"))
+    bus_voltage_v: float = field(default=270.0, metadata=field_spec(10.0, 1000.0, "V", "DC bus voltage"))
 
     @property
     def voltage_limit_v(self) -> float:
@@ -90,21 +93,25 @@ class InverterParameters(_Validated):
 
 
 @dataclass(frozen=True)
-class ControlParameters(_Validated):
+class ControlParameters(Validated):
     """Cascaded loops (sheet section 2): gains from the pole-zero-cancellation design."""
 
-    current_rate_hz: float = field(default=16000.0, metadata=_spec(1000.0, 1e5, "Hz", "current loop rate"))
-    speed_rate_hz: float = field(default=4000.0, metadata=_spec(100.0, 1e5, "Hz", "speed loop rate"))
-    position_rate_hz: float = field(default=1000.0, metadata=_spec(10.0, 1e5, "Hz", "position loop rate"))
-    current_bandwidth_hz: float = field(default=1000.0, metadata=_spec(10.0, 5000.0, "Hz", "current loop bandwidth"))
-    speed_kp_a_s_per_rad: float = field(default=0.081, metadata=_spec(0.0, 10.0, "A s/rad", "speed PI gain", lo_open=True))
-    speed_zero_hz: float = field(default=10.0, metadata=_spec(0.0, 1000.0, "Hz", "speed PI zero"))
-    position_kp_per_s: float = field(default=18.9, metadata=_spec(0.0, 1000.0, "1/s", "position P gain on the motor angle"))
+    current_rate_hz: float = field(default=16000.0, metadata=field_spec(1000.0, 1e5, "Hz", "current loop rate"))
+    speed_rate_hz: float = field(default=4000.0, metadata=field_spec(100.0, 1e5, "Hz", "speed loop rate"))
+    position_rate_hz: float = field(default=1000.0, metadata=field_spec(10.0, 1e5, "Hz", "position loop rate"))
+    current_bandwidth_hz: float = field(
+        default=1000.0, metadata=field_spec(10.0, 5000.0, "Hz", "current loop bandwidth"))
+    speed_kp_a_s_per_rad: float = field(
+        default=0.081, metadata=field_spec(0.0, 10.0, "A s/rad", "speed PI gain", lo_open=True))
+    speed_zero_hz: float = field(default=10.0, metadata=field_spec(0.0, 1000.0, "Hz", "speed PI zero"))
+    position_kp_per_s: float = field(
+        default=18.9, metadata=field_spec(0.0, 1000.0, "1/s", "position P gain on the motor angle"))
     speed_limit_rad_per_s: float = field(
-        default=1000.0 * 2 * math.pi / 60, metadata=_spec(0.0, 2000.0, "rad/s", "motor speed limit", lo_open=True))
-    current_limit_a: float = field(default=8.2, metadata=_spec(0.0, 100.0, "A", "i_q limit (peak)", lo_open=True))
+        default=1000.0 * 2 * math.pi / 60,
+        metadata=field_spec(0.0, 2000.0, "rad/s", "motor speed limit", lo_open=True))
+    current_limit_a: float = field(default=8.2, metadata=field_spec(0.0, 100.0, "A", "i_q limit (peak)", lo_open=True))
 
-    def _check(self) -> None:
+    def check_rules(self) -> None:
         for name, rate in (("speed_rate_hz", self.speed_rate_hz), ("position_rate_hz", self.position_rate_hz)):
             ratio = self.current_rate_hz / rate
             if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
@@ -113,7 +120,7 @@ class ControlParameters(_Validated):
 
 
 @dataclass(frozen=True)
-class ActuatorParameters(_Validated):
+class ActuatorParameters(Validated):
     """The whole actuator: gearbox parameters, motor, inverter, control, linkage, screw."""
 
     gearbox: GearboxParameters = field(default_factory=lambda: preset("ema"))
@@ -122,7 +129,7 @@ class ActuatorParameters(_Validated):
     control: ControlParameters = field(default_factory=ControlParameters)
     linkage: FlapLinkage = field(default_factory=FlapLinkage)
     screw_axial_stiffness_n_per_m: float = field(
-        default=160e6, metadata=_spec(1e5, 1e10, "N/m", "overall actuator axial stiffness (sheet: 160 N/um)"))
+        default=160e6, metadata=field_spec(1e5, 1e10, "N/m", "overall actuator axial stiffness (sheet: 160 N/um)"))
 
     @property
     def screw_torsional_stiffness_n_m_per_rad(self) -> float:

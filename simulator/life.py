@@ -90,7 +90,7 @@ from scipy.signal import lfilter
 
 from simulator import crack
 from simulator.crack import CrackGrowthMaterial
-from simulator.params import _spec, _Validated
+from simulator.validation import Validated, field_spec
 
 __all__ = [
     "GEOMETRY",
@@ -132,14 +132,6 @@ def _fail(name: str, value, rule: str):
     raise ValueError(f"{name}: value {value!r} {rule}")
 
 
-def _optional(lo, hi, unit, doc, **kw):
-    return {**_spec(lo, hi, unit, doc, **kw), "optional": True}
-
-
-def _int_spec(lo: int, hi: int | None, doc: str):
-    return {**_spec(lo, hi, "-", doc), "integer": True}
-
-
 # --------------------------------------------------------------------------------------
 # Scenario
 # --------------------------------------------------------------------------------------
@@ -150,7 +142,7 @@ EMA_INITIAL_FLAW_M = 0.55e-3
 
 
 @dataclass(frozen=True)
-class LifeScenario(_Validated):
+class LifeScenario(Validated):
     """Everything a run-to-failure life needs; the defaults are the calibrated ``ema`` scenario.
 
     Per-unit scatter (drawn once per seed): log10 C ~ N(log10 C_material, ``log10_c_scatter``),
@@ -180,52 +172,53 @@ class LifeScenario(_Validated):
     material: CrackGrowthMaterial = field(default_factory=CrackGrowthMaterial.ema)
     law: str = "nasgro"
     geometry: str = "tada"
-    r_ratio: float = field(default=0.0, metadata=_spec(-1.0, 0.95, "-", "stress ratio R of every engagement"))
-    initial_flaw_m: float = field(default=EMA_INITIAL_FLAW_M, metadata=_spec(
+    r_ratio: float = field(default=0.0, metadata=field_spec(-1.0, 0.95, "-", "stress ratio R of every engagement"))
+    initial_flaw_m: float = field(default=EMA_INITIAL_FLAW_M, metadata=field_spec(
         0.0, 0.1, "m", "median initial flaw depth", lo_open=True))
-    initial_flaw_scatter: float = field(default=0.05, metadata=_spec(
+    initial_flaw_scatter: float = field(default=0.05, metadata=field_spec(
         0.0, 1.0, "-", "sigma of ln(initial flaw), per unit (estimate)"))
-    log10_c_scatter: float = field(default=0.15, metadata=_spec(
+    log10_c_scatter: float = field(default=0.15, metadata=field_spec(
         0.0, 1.0, "decades", "sigma of log10 C, per unit (estimate, see the module docstring)"))
-    delta_k0_scatter: float = field(default=0.05, metadata=_spec(
+    delta_k0_scatter: float = field(default=0.05, metadata=field_spec(
         0.0, 1.0, "-", "sigma of ln(dK_0), per unit (estimate)"))
     mission: str = "ema_flight"
     turbulence_levels: tuple[str, ...] = tuple(level for level, _ in TURBULENCE_MIX)
     turbulence_probabilities: tuple[float, ...] = tuple(p for _, p in TURBULENCE_MIX)
-    flight_load_scatter: float = field(default=0.05, metadata=_spec(
+    flight_load_scatter: float = field(default=0.05, metadata=field_spec(
         0.0, 0.5, "-", "relative sigma of a flight's load level (airspeed / weight scatter; estimate)"))
-    flights_per_day: float = field(default=7.0, metadata=_spec(
+    flights_per_day: float = field(default=7.0, metadata=field_spec(
         0.0, 50.0, "1/day", "flights per day (sheet section 6: 6-8)", lo_open=True))
-    flight_hours_per_flight: float = field(default=1.0, metadata=_spec(
+    flight_hours_per_flight: float = field(default=1.0, metadata=field_spec(
         0.0, 24.0, "h", "flight hours per flight (sheet section 6: about 1 h)", lo_open=True))
-    face_load_factor: float = field(default=1.2, metadata=_spec(
+    face_load_factor: float = field(default=1.2, metadata=field_spec(
         1.0, 3.0, "-", "ISO 6336 K_Fbeta on the root stress (sheet section 8: 1.2)"))
-    gear_efficiency_forward: float = field(default=0.97, metadata=_spec(
+    gear_efficiency_forward: float = field(default=0.97, metadata=field_spec(
         0.0, 1.0, "-", "stage efficiency, sun driving (sheet section 3)", lo_open=True))
-    gear_efficiency_back: float = field(default=0.96, metadata=_spec(
+    gear_efficiency_back: float = field(default=0.96, metadata=field_spec(
         0.0, 1.0, "-", "stage efficiency, carrier back-driving (sheet section 3)", lo_open=True))
-    critical_depth_m: float | None = field(default=None, metadata=_optional(
-        0.0, 0.1, "m", "failure depth (None: the stiffness model's ligament depth)", lo_open=True))
-    max_flights: int = field(default=20000, metadata=_int_spec(1, 1_000_000, "flights simulated at most"))
+    critical_depth_m: float | None = field(default=None, metadata=field_spec(
+        0.0, 0.1, "m", "failure depth (None: the stiffness model's ligament depth)", lo_open=True, optional=True))
+    max_flights: int = field(
+        default=20000, metadata=field_spec(1, 1_000_000, "-", "flights simulated at most", integer=True))
     snapshot_mode: str = "life_fraction"
     snapshot_points: tuple[float, ...] = tuple(float(x) for x in np.linspace(0.0, 0.95, 20))
-    constant_stress_range_pa: float | None = field(default=None, metadata=_optional(
-        0.0, 1e10, "Pa", "bench spectrum: root stress range of every cycle"))
-    constant_cycles_per_flight: int = field(default=911, metadata=_int_spec(
-        1, 100_000_000, "bench spectrum: cycles per flight"))
-    dynamic_load_factor: float | None = field(default=None, metadata=_optional(
-        0.0, 10.0, "-", "fixed K_dyn instead of the gearbox runs", lo_open=True))
+    constant_stress_range_pa: float | None = field(default=None, metadata=field_spec(
+        0.0, 1e10, "Pa", "bench spectrum: root stress range of every cycle", optional=True))
+    constant_cycles_per_flight: int = field(
+        default=911, metadata=field_spec(1, 100_000_000, "-", "bench spectrum: cycles per flight", integer=True))
+    dynamic_load_factor: float | None = field(default=None, metadata=field_spec(
+        0.0, 10.0, "-", "fixed K_dyn instead of the gearbox runs", lo_open=True, optional=True))
     dynamic_depth_fractions: tuple[float, ...] = (0.0, 0.3, 0.55, 0.75, 0.9)
     dynamic_sun_torques_nm: tuple[float, ...] = (0.8, 2.0)
-    dynamic_sun_speed_rpm: float = field(default=490.0, metadata=_spec(
+    dynamic_sun_speed_rpm: float = field(default=490.0, metadata=field_spec(
         1.0, 20000.0, "rpm", "sun speed of the gearbox runs (3 deg/s flap rate: 490 rpm)"))
-    dynamic_duration_s: float = field(default=0.3, metadata=_spec(
+    dynamic_duration_s: float = field(default=0.3, metadata=field_spec(
         0.05, 5.0, "s", "recorded length of each gearbox run (after its settling time)"))
-    dynamic_sample_rate_hz: float = field(default=20000.0, metadata=_spec(
+    dynamic_sample_rate_hz: float = field(default=20000.0, metadata=field_spec(
         1000.0, 200000.0, "Hz", "output rate of the gearbox runs (resolves the force peak)"))
-    seed: int = field(default=0, metadata=_int_spec(0, None, "seed of the SeedSequence"))
+    seed: int = field(default=0, metadata=field_spec(0, None, "-", "seed of the SeedSequence", integer=True))
 
-    def _check(self) -> None:
+    def check_rules(self) -> None:
         from simulator.missions import MISSIONS
         from simulator.params import PRESETS
 

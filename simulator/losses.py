@@ -49,7 +49,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from simulator.geometry import MeshGeometry, planet_ring_mesh, sun_planet_mesh
-from simulator.params import GearboxParameters, GearSet, Lubricant, Material, _spec, _Validated
+from simulator.params import GearboxParameters, GearSet, Lubricant, Material
+from simulator.validation import Validated, field_spec
 
 __all__ = [
     "FRICTION_MODELS",
@@ -111,7 +112,7 @@ _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(8)
 
 
 @dataclass(frozen=True)
-class LossParameters(_Validated):
+class LossParameters(Validated):
     """Loss model settings (thesis chapter 3). k_s and k_TL are in the thesis's units: the
     formulas take diameters and module in mm. Thesis ranges at 20 C: k_s 2e-10..5e-10
     N m s2/(mm2 rad2), k_TL 5e-4..2e-3 N m/mm; the defaults are the script's values
@@ -119,26 +120,26 @@ class LossParameters(_Validated):
 
     friction_model: str = "iso_tr_14179_2"
     constant_friction_coefficient: float = field(
-        default=0.05, metadata=_spec(0.0, 1.0, "-", "friction coefficient of the 'constant' model")
+        default=0.05, metadata=field_spec(0.0, 1.0, "-", "friction coefficient of the 'constant' model")
     )
     mean_roughness_ra_m: float = field(
         default=0.5e-6,
-        metadata=_spec(0.0, 1e-5, "m", "mean flank roughness Ra = (Ra1 + Ra2)/2 (thesis value "
+        metadata=field_spec(0.0, 1e-5, "m", "mean flank roughness Ra = (Ra1 + Ra2)/2 (thesis value "
                                        "not given; 0.5 um is a ground flank)", lo_open=True),
     )
     lubricant_factor: float = field(
         default=1.0,
-        metadata=_spec(0.0, 2.0, "-", "ISO/TR 14179-2 lubricant factor X_L (thesis: 1)", lo_open=True),
+        metadata=field_spec(0.0, 2.0, "-", "ISO/TR 14179-2 lubricant factor X_L (thesis: 1)", lo_open=True),
     )
     windage_coefficient_n_m_s2_per_mm2: float = field(
         default=3.5e-10,
-        metadata=_spec(0.0, 1e-8, "N m s2/(mm2 rad2)", "speed-loss parameter k_s at 20 C", lo_open=True),
+        metadata=field_spec(0.0, 1e-8, "N m s2/(mm2 rad2)", "speed-loss parameter k_s at 20 C", lo_open=True),
     )
     tare_coefficient_n_m_per_mm: float = field(
-        default=1e-3, metadata=_spec(0.0, 1e-2, "N m/mm", "tare-loss parameter k_TL at 20 C", lo_open=True)
+        default=1e-3, metadata=field_spec(0.0, 1e-2, "N m/mm", "tare-loss parameter k_TL at 20 C", lo_open=True)
     )
     breakout_factor: float = field(
-        default=2.15, metadata=_spec(1.0, 10.0, "-", "tare-loss increase factor TLPIF at breakout, 20 C")
+        default=2.15, metadata=field_spec(1.0, 10.0, "-", "tare-loss increase factor TLPIF at breakout, 20 C")
     )
     temperature_column: str = "max"
     """Column of Tables 3.2-3.4. 'max' by default: the thesis's 40 -> -54 C efficiency drop
@@ -150,35 +151,35 @@ class LossParameters(_Validated):
     # --- 'mixed' friction model only (thesis eq. 3.29-3.38, see ``mixed_lubrication_contact``)
     composite_rms_roughness_m: float | None = field(
         default=None,
-        metadata={**_spec(0.0, 1e-5, "m", "composite rms roughness sigma = sqrt(Rq1^2 + Rq2^2) "
-                                          "of the lambda ratio; None: sqrt(pi) Ra, i.e. two "
-                                          "Gaussian flanks of roughness Ra each (Rq = sqrt(pi/2) Ra)",
-                          lo_open=True), "optional": True},
+        metadata=field_spec(0.0, 1e-5, "m", "composite rms roughness sigma = sqrt(Rq1^2 + Rq2^2) "
+                                        "of the lambda ratio; None: sqrt(pi) Ra, i.e. two "
+                                        "Gaussian flanks of roughness Ra each (Rq = sqrt(pi/2) Ra)",
+                            lo_open=True, optional=True),
     )
     asperity_roughness_parameter: float = field(
         default=0.03,
-        metadata=_spec(0.0, 0.2, "-", "Greenwood-Tripp roughness parameter zeta beta sigma "
+        metadata=field_spec(0.0, 0.2, "-", "Greenwood-Tripp roughness parameter zeta beta sigma "
                                       "(asperity density x radius x sigma; thesis 0.03)", lo_open=True),
     )
     asperity_slope: float = field(
         default=1e-4,
-        metadata=_spec(0.0, 1.0, "-", "Greenwood-Tripp asperity slope sigma/beta (thesis 1e-4)",
+        metadata=field_spec(0.0, 1.0, "-", "Greenwood-Tripp asperity slope sigma/beta (thesis 1e-4)",
                        lo_open=True),
     )
     eyring_stress_pa: float = field(
         default=5e6,
-        metadata=_spec(0.0, 1e8, "Pa", "Eyring stress tau_0 of the film's sinh law (gear oils "
+        metadata=field_spec(0.0, 1e8, "Pa", "Eyring stress tau_0 of the film's sinh law (gear oils "
                                        "~2-20 MPa; the thesis script's 0.2 MPa is below that)",
                        lo_open=True),
     )
     limiting_shear_intercept_pa: float = field(
         default=5e6,
-        metadata=_spec(0.0, 1e8, "Pa", "tau_0 of the limiting shear stress tau_L = tau_0 + "
+        metadata=field_spec(0.0, 1e8, "Pa", "tau_0 of the limiting shear stress tau_L = tau_0 + "
                                        "eps p (eq. 3.35; the thesis uses the Eyring stress)"),
     )
     limiting_shear_pressure_coefficient: float = field(
         default=0.047,
-        metadata=_spec(0.0, 0.5, "-", "pressure coefficient eps of the limiting shear stress "
+        metadata=field_spec(0.0, 0.5, "-", "pressure coefficient eps of the limiting shear stress "
                                       "(eq. 3.35; thesis 0.047)"),
     )
 
@@ -190,7 +191,7 @@ class LossParameters(_Validated):
             return self.composite_rms_roughness_m
         return math.sqrt(math.pi) * self.mean_roughness_ra_m
 
-    def _check(self) -> None:
+    def check_rules(self) -> None:
         if self.friction_model not in FRICTION_MODELS:
             raise ValueError(f"LossParameters.friction_model: value {self.friction_model!r} must be "
                              f"one of {list(FRICTION_MODELS)}")

@@ -34,7 +34,7 @@ from typing import Any, Mapping
 import numpy as np
 from scipy.signal import bilinear, lfilter
 
-from simulator.params import _spec, _Validated
+from simulator.validation import Validated, field_spec
 
 __all__ = [
     "KNOT_M_PER_S",
@@ -82,26 +82,26 @@ def _fail(where: str, value: Any, rule: str):
 
 
 @dataclass(frozen=True)
-class FlapLinkage(_Validated):
+class FlapLinkage(Validated):
     """Ball screw (carrier to nut) and crank (nut to flap), sheet sections 0 and 4.
 
     x = lead theta_c / (2 pi) and delta = x / r_arm: the sheet's small-angle (arc-length)
     crank, which is also what its 1/980 rad/rad and 104.7 mm stroke are computed with.
     """
 
-    screw_lead_m: float = field(default=5e-3, metadata=_spec(0.0, 0.1, "m", "screw lead", lo_open=True))
+    screw_lead_m: float = field(default=5e-3, metadata=field_spec(0.0, 0.1, "m", "screw lead", lo_open=True))
     screw_efficiency_direct: float = field(
-        default=0.90, metadata=_spec(0.0, 1.0, "-", "screw efficiency, rotation to thrust", lo_open=True))
+        default=0.90, metadata=field_spec(0.0, 1.0, "-", "screw efficiency, rotation to thrust", lo_open=True))
     screw_efficiency_back: float = field(
-        default=0.85, metadata=_spec(0.0, 1.0, "-", "screw efficiency, thrust to rotation", lo_open=True))
-    crank_arm_m: float = field(default=0.20, metadata=_spec(0.0, 2.0, "m", "effective crank arm", lo_open=True))
-    travel_min_rad: float = field(default=0.0, metadata=_spec(-0.5, 1.0, "rad", "mechanical travel, lower end"))
+        default=0.85, metadata=field_spec(0.0, 1.0, "-", "screw efficiency, thrust to rotation", lo_open=True))
+    crank_arm_m: float = field(default=0.20, metadata=field_spec(0.0, 2.0, "m", "effective crank arm", lo_open=True))
+    travel_min_rad: float = field(default=0.0, metadata=field_spec(-0.5, 1.0, "rad", "mechanical travel, lower end"))
     travel_max_rad: float = field(
-        default=math.radians(35.0), metadata=_spec(-0.5, 1.0, "rad", "mechanical travel, upper end"))
+        default=math.radians(35.0), metadata=field_spec(-0.5, 1.0, "rad", "mechanical travel, upper end"))
     rate_max_rad_per_s: float = field(
-        default=math.radians(6.0), metadata=_spec(0.0, 2.0, "rad/s", "maximum surface rate", lo_open=True))
+        default=math.radians(6.0), metadata=field_spec(0.0, 2.0, "rad/s", "maximum surface rate", lo_open=True))
 
-    def _check(self) -> None:
+    def check_rules(self) -> None:
         if not self.travel_max_rad > self.travel_min_rad:
             _fail("FlapLinkage.travel_max_rad", self.travel_max_rad,
                   f"rad must exceed travel_min_rad {self.travel_min_rad!r} rad")
@@ -178,7 +178,7 @@ def isa_density_ratio(altitude_m):
 
 
 @dataclass(frozen=True)
-class AeroLoad(_Validated):
+class AeroLoad(Validated):
     """Flap panel and its hinge moment per actuator, sheet sections 4 and 5.
 
     H_aero = f q S_f c_f C_h, C_h = C_h0 + C_hdelta delta_eff + C_halpha alpha, with delta_eff =
@@ -186,22 +186,22 @@ class AeroLoad(_Validated):
     (toward extension). f is the share of one actuator (0.5 for two per panel).
     """
 
-    flap_area_m2: float = field(default=3.5, metadata=_spec(0.0, 100.0, "m2", "flap area S_f", lo_open=True))
-    flap_chord_m: float = field(default=0.8, metadata=_spec(0.0, 10.0, "m", "flap chord c_f", lo_open=True))
-    c_h0: float = field(default=-0.02, metadata=_spec(-1.0, 1.0, "-", "hinge-moment coefficient at zero"))
+    flap_area_m2: float = field(default=3.5, metadata=field_spec(0.0, 100.0, "m2", "flap area S_f", lo_open=True))
+    flap_chord_m: float = field(default=0.8, metadata=field_spec(0.0, 10.0, "m", "flap chord c_f", lo_open=True))
+    c_h0: float = field(default=-0.02, metadata=field_spec(-1.0, 1.0, "-", "hinge-moment coefficient at zero"))
     c_h_delta_per_rad: float = field(
-        default=-0.012 / _DEG, metadata=_spec(-10.0, 10.0, "1/rad", "dC_h/d delta (sheet: -0.012 /deg)"))
+        default=-0.012 / _DEG, metadata=field_spec(-10.0, 10.0, "1/rad", "dC_h/d delta (sheet: -0.012 /deg)"))
     c_h_alpha_per_rad: float = field(
-        default=-0.006 / _DEG, metadata=_spec(-10.0, 10.0, "1/rad", "dC_h/d alpha (sheet: -0.006 /deg)"))
+        default=-0.006 / _DEG, metadata=field_spec(-10.0, 10.0, "1/rad", "dC_h/d alpha (sheet: -0.006 /deg)"))
     delta_saturation_rad: float = field(
-        default=math.radians(20.0), metadata=_spec(0.0, 1.0, "rad", "flap angle where effectiveness saturates"))
+        default=math.radians(20.0), metadata=field_spec(0.0, 1.0, "rad", "flap angle where effectiveness saturates"))
     saturation_slope: float = field(
-        default=0.5, metadata=_spec(0.0, 1.0, "-", "d delta_eff / d delta above the saturation angle"))
+        default=0.5, metadata=field_spec(0.0, 1.0, "-", "d delta_eff / d delta above the saturation angle"))
     actuator_fraction: float = field(
-        default=0.5, metadata=_spec(0.0, 1.0, "-", "share of the panel load on one actuator", lo_open=True))
-    flap_mass_kg: float = field(default=45.0, metadata=_spec(0.0, 1000.0, "kg", "flap panel mass"))
+        default=0.5, metadata=field_spec(0.0, 1.0, "-", "share of the panel load on one actuator", lo_open=True))
+    flap_mass_kg: float = field(default=45.0, metadata=field_spec(0.0, 1000.0, "kg", "flap panel mass"))
     flap_cg_arm_m: float = field(
-        default=0.4, metadata=_spec(0.0, 10.0, "m", "hinge to panel centre of gravity (uniform plate: c_f/2)"))
+        default=0.4, metadata=field_spec(0.0, 10.0, "m", "hinge to panel centre of gravity (uniform plate: c_f/2)"))
 
     def effective_deflection_rad(self, flap_rad):
         d = np.asarray(flap_rad, dtype=float)
@@ -293,7 +293,7 @@ class GustRecord:
 
 
 @dataclass(frozen=True)
-class DrydenGust(_Validated):
+class DrydenGust(Validated):
     """Dryden gusts at one flight condition, discrete forms of sheet section 5.
 
     u: xi[k] = (1 - T/tau_u) xi[k-1] + sigma_u sqrt(2T/tau_u) nu (MIL-STD-1797A, Yeager 1998).
@@ -304,13 +304,13 @@ class DrydenGust(_Validated):
     Both have variance sigma_w^2 and integral time scale tau_w/2. tau = L/V, V true airspeed.
     """
 
-    altitude_m: float = field(default=152.4, metadata=_spec(0.0, 25000.0, "m", "altitude above ground"))
+    altitude_m: float = field(default=152.4, metadata=field_spec(0.0, 25000.0, "m", "altitude above ground"))
     airspeed_m_per_s: float = field(
-        default=115 * KNOT_M_PER_S, metadata=_spec(0.0, 400.0, "m/s", "true airspeed", lo_open=True))
+        default=115 * KNOT_M_PER_S, metadata=field_spec(0.0, 400.0, "m/s", "true airspeed", lo_open=True))
     turbulence: str = "moderate"
     w_form: str = "dryden"
 
-    def _check(self) -> None:
+    def check_rules(self) -> None:
         _check_turbulence("DrydenGust.turbulence", self.turbulence)
         if self.w_form not in ("dryden", "milspec"):
             _fail("DrydenGust.w_form", self.w_form, "must be 'dryden' or 'milspec'")
@@ -395,12 +395,8 @@ _TIME_TOL_S = 1e-6
 _ANGLE_TOL_RAD = 1e-9
 
 
-def _optional(lo, hi, unit, doc, **kw):
-    return {**_spec(lo, hi, unit, doc, **kw), "optional": True}
-
-
 @dataclass(frozen=True)
-class FlightSegment(_Validated):
+class FlightSegment(Validated):
     """One contiguous piece of a mission.
 
     The flap command starts at ``flap_waypoints_rad[0]`` and runs through the waypoints at
@@ -409,24 +405,24 @@ class FlightSegment(_Validated):
     """
 
     name: str
-    start_s: float = field(metadata=_spec(0.0, None, "s", "segment start time"))
-    duration_s: float = field(metadata=_spec(0.0, None, "s", "segment duration", lo_open=True))
+    start_s: float = field(metadata=field_spec(0.0, None, "s", "segment start time"))
+    duration_s: float = field(metadata=field_spec(0.0, None, "s", "segment duration", lo_open=True))
     flap_waypoints_rad: tuple[float, ...] = (0.0,)
     rate_rad_per_s: float | None = field(
-        default=None, metadata=_optional(0.0, None, "rad/s", "flap rate of the moves", lo_open=True))
-    airspeed_start_m_per_s: float = field(default=0.0, metadata=_spec(0.0, 200.0, "m/s", "airspeed EAS at start"))
-    airspeed_end_m_per_s: float = field(default=0.0, metadata=_spec(0.0, 200.0, "m/s", "airspeed EAS at end"))
-    altitude_start_m: float = field(default=0.0, metadata=_spec(0.0, 11000.0, "m", "altitude at start"))
-    altitude_end_m: float = field(default=0.0, metadata=_spec(0.0, 11000.0, "m", "altitude at end"))
-    alpha_start_rad: float = field(default=0.0, metadata=_spec(-0.35, 0.35, "rad", "angle of attack at start"))
-    alpha_end_rad: float = field(default=0.0, metadata=_spec(-0.35, 0.35, "rad", "angle of attack at end"))
+        default=None, metadata=field_spec(0.0, None, "rad/s", "flap rate of the moves", lo_open=True, optional=True))
+    airspeed_start_m_per_s: float = field(default=0.0, metadata=field_spec(0.0, 200.0, "m/s", "airspeed EAS at start"))
+    airspeed_end_m_per_s: float = field(default=0.0, metadata=field_spec(0.0, 200.0, "m/s", "airspeed EAS at end"))
+    altitude_start_m: float = field(default=0.0, metadata=field_spec(0.0, 11000.0, "m", "altitude at start"))
+    altitude_end_m: float = field(default=0.0, metadata=field_spec(0.0, 11000.0, "m", "altitude at end"))
+    alpha_start_rad: float = field(default=0.0, metadata=field_spec(-0.35, 0.35, "rad", "angle of attack at start"))
+    alpha_end_rad: float = field(default=0.0, metadata=field_spec(-0.35, 0.35, "rad", "angle of attack at end"))
     turbulence: str = "none"
     brake: bool = False
     on_ground: bool = False
     load_force_n: float = field(
-        default=0.0, metadata=_spec(-1e5, 1e5, "N", "external (bench) load at the nut, > 0 resists extension"))
+        default=0.0, metadata=field_spec(-1e5, 1e5, "N", "external (bench) load at the nut, > 0 resists extension"))
 
-    def _check(self) -> None:
+    def check_rules(self) -> None:
         where = "FlightSegment"
         if not isinstance(self.name, str) or not self.name:
             _fail(f"{where}.name", self.name, "must be a non-empty string")
@@ -513,7 +509,7 @@ class MissionSummary:
 
 
 @dataclass(frozen=True)
-class MissionProfile(_Validated):
+class MissionProfile(Validated):
     """A mission: contiguous, ordered segments, plus the linkage and the panel that turn it
     into loads. ``bench = True`` means a test rig: no air, no panel weight, only
     ``load_force_n``."""
@@ -526,7 +522,7 @@ class MissionProfile(_Validated):
     aero: AeroLoad = field(default_factory=AeroLoad)
     gust_w_form: str = "dryden"
 
-    def _check(self) -> None:
+    def check_rules(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             _fail("MissionProfile.name", self.name, "must be a non-empty string")
         if not isinstance(self.description, str):

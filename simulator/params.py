@@ -25,6 +25,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+import numpy as np
+
+from simulator.geometry import check_gear_set
+from simulator.validation import Validated, field_spec
+
 __all__ = [
     "Material",
     "Lubricant",
@@ -38,70 +43,21 @@ __all__ = [
 ]
 
 
-def _spec(lo: float | None, hi: float | None, unit: str, doc: str, *, lo_open: bool = False):
-    """Field metadata: allowed closed range [lo, hi] (``lo_open`` makes it (lo, hi])."""
-    return {"range": (lo, hi), "lo_open": lo_open, "unit": unit, "doc": doc}
-
-
-def _check_range(owner: str, f: dataclasses.Field, value: Any) -> None:
-    meta = f.metadata
-    if "range" not in meta:
-        return
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{owner}.{f.name}: value {value!r} is not a number ({meta['doc']})")
-    if not math.isfinite(value):
-        raise ValueError(f"{owner}.{f.name}: value {value!r} must be finite")
-    lo, hi = meta["range"]
-    unit = meta["unit"]
-    if lo is not None:
-        if meta["lo_open"] and not value > lo:
-            raise ValueError(f"{owner}.{f.name}: value {value!r} {unit} must be > {lo} {unit}")
-        if not meta["lo_open"] and not value >= lo:
-            raise ValueError(f"{owner}.{f.name}: value {value!r} {unit} must be >= {lo} {unit}")
-    if hi is not None and not value <= hi:
-        raise ValueError(f"{owner}.{f.name}: value {value!r} {unit} must be <= {hi} {unit}")
-
-
-class _Validated:
-    """Mixin: range checks from field metadata, then ``_check`` for cross-field rules."""
-
-    def __post_init__(self) -> None:
-        owner = type(self).__name__
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if f.metadata.get("integer") and (isinstance(value, bool) or not isinstance(value, int)):
-                raise ValueError(f"{owner}.{f.name}: value {value!r} must be an integer")
-            if value is None and f.metadata.get("optional"):
-                continue
-            _check_range(owner, f, value)
-        self._check()
-
-    def _check(self) -> None:  # pragma: no cover - overridden where needed
-        pass
-
-    def replace(self, **changes: Any):
-        """A copy with some fields changed, validated again."""
-        return dataclasses.replace(self, **changes)
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-
 # --------------------------------------------------------------------------------------
 # Material and lubricant
 # --------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class Material(_Validated):
+class Material(Validated):
     """Isotropic linear-elastic gear steel."""
 
     youngs_modulus_pa: float = field(
-        default=206e9, metadata=_spec(1e9, 1e12, "Pa", "Young's modulus", lo_open=True)
+        default=206e9, metadata=field_spec(1e9, 1e12, "Pa", "Young's modulus", lo_open=True)
     )
-    poisson_ratio: float = field(default=0.3, metadata=_spec(0.0, 0.5, "-", "Poisson's ratio", lo_open=True))
+    poisson_ratio: float = field(default=0.3, metadata=field_spec(0.0, 0.5, "-", "Poisson's ratio", lo_open=True))
     density_kg_per_m3: float = field(
-        default=7850.0, metadata=_spec(100.0, 30000.0, "kg/m3", "density")
+        default=7850.0, metadata=field_spec(100.0, 30000.0, "kg/m3", "density")
     )
 
     @property
@@ -111,7 +67,7 @@ class Material(_Validated):
 
 
 @dataclass(frozen=True)
-class Lubricant(_Validated):
+class Lubricant(Validated):
     """Gear oil: viscosity-temperature by ASTM D341 (Walther), density by thermal expansion.
 
     PHYSICS.md section 6: log10(log10(nu_cSt + 0.7)) = A - B log10(T_K), with A, B fitted to
@@ -121,22 +77,22 @@ class Lubricant(_Validated):
 
     name: str = "Mobilgear SHC XMP 220"
     kinematic_viscosity_40c_cst: float = field(
-        default=220.0, metadata=_spec(1.0, 1e5, "cSt", "kinematic viscosity at 40 C", lo_open=True)
+        default=220.0, metadata=field_spec(1.0, 1e5, "cSt", "kinematic viscosity at 40 C", lo_open=True)
     )
     kinematic_viscosity_100c_cst: float = field(
-        default=27.8, metadata=_spec(0.5, 1e4, "cSt", "kinematic viscosity at 100 C", lo_open=True)
+        default=27.8, metadata=field_spec(0.5, 1e4, "cSt", "kinematic viscosity at 100 C", lo_open=True)
     )
     density_15c_kg_per_m3: float = field(
-        default=859.0, metadata=_spec(500.0, 2000.0, "kg/m3", "density at 15 C")
+        default=859.0, metadata=field_spec(500.0, 2000.0, "kg/m3", "density at 15 C")
     )
     thermal_expansion_per_k: float = field(
-        default=6.4e-4, metadata=_spec(0.0, 5e-3, "1/K", "volumetric thermal expansion coefficient")
+        default=6.4e-4, metadata=field_spec(0.0, 5e-3, "1/K", "volumetric thermal expansion coefficient")
     )
     pressure_viscosity_m2_per_n: float = field(
-        default=1.67e-8, metadata=_spec(0.0, 1e-7, "m2/N", "pressure-viscosity coefficient")
+        default=1.67e-8, metadata=field_spec(0.0, 1e-7, "m2/N", "pressure-viscosity coefficient")
     )
 
-    def _check(self) -> None:
+    def check_rules(self) -> None:
         if not self.kinematic_viscosity_100c_cst < self.kinematic_viscosity_40c_cst:
             raise ValueError(
                 "Lubricant.kinematic_viscosity_100c_cst: value "
@@ -155,8 +111,6 @@ class Lubricant(_Validated):
 
     def kinematic_viscosity_m2_per_s(self, temperature_c):
         """ASTM D341 kinematic viscosity [m2/s] at ``temperature_c`` (scalar or array)."""
-        import numpy as np
-
         a, b = self.walther_coefficients
         t_k = np.asarray(temperature_c, dtype=float) + 273.15
         nu_cst = 10.0 ** (10.0 ** (a - b * np.log10(t_k))) - 0.7
@@ -164,8 +118,6 @@ class Lubricant(_Validated):
 
     def density_kg_per_m3(self, temperature_c):
         """rho(T) = rho_15 exp(-beta (T - 15 C)) (PHYSICS.md eq. 3.27 form)."""
-        import numpy as np
-
         t = np.asarray(temperature_c, dtype=float)
         return self.density_15c_kg_per_m3 * np.exp(-self.thermal_expansion_per_k * (t - 15.0))
 
@@ -178,14 +130,8 @@ class Lubricant(_Validated):
 # --------------------------------------------------------------------------------------
 
 
-def _int_spec(lo: int, doc: str):
-    meta = _spec(lo, None, "teeth" if "teeth" in doc else "-", doc)
-    meta["integer"] = True
-    return meta
-
-
 @dataclass(frozen=True)
-class GearSet(_Validated):
+class GearSet(Validated):
     """Single-stage planetary: sun input, equally spaced planets on a carrier, ring fixed.
 
     Standard (x = 0) involute spur gears cut by an ISO 53 basic rack. The ring addendum is a
@@ -193,45 +139,48 @@ class GearSet(_Validated):
     presets (PHYSICS.md section 2). Lengths in metres, angles in degrees where the name says so.
     """
 
-    sun_teeth: int = field(default=20, metadata=_int_spec(6, "number of sun teeth"))
-    planet_teeth: int = field(default=19, metadata=_int_spec(6, "number of planet teeth"))
-    ring_teeth: int = field(default=58, metadata=_int_spec(12, "number of ring teeth"))
-    n_planets: int = field(default=3, metadata=_int_spec(3, "number of planets"))
-    module_m: float = field(default=0.8e-3, metadata=_spec(0.0, 0.1, "m", "module", lo_open=True))
+    sun_teeth: int = field(
+        default=20, metadata=field_spec(6, None, "teeth", "number of sun teeth", integer=True))
+    planet_teeth: int = field(
+        default=19, metadata=field_spec(6, None, "teeth", "number of planet teeth", integer=True))
+    ring_teeth: int = field(
+        default=58, metadata=field_spec(12, None, "teeth", "number of ring teeth", integer=True))
+    n_planets: int = field(default=3, metadata=field_spec(3, None, "-", "number of planets", integer=True))
+    module_m: float = field(default=0.8e-3, metadata=field_spec(0.0, 0.1, "m", "module", lo_open=True))
     pressure_angle_deg: float = field(
-        default=20.0, metadata=_spec(10.0, 35.0, "deg", "pressure angle")
+        default=20.0, metadata=field_spec(10.0, 35.0, "deg", "pressure angle")
     )
-    face_width_m: float = field(default=6e-3, metadata=_spec(0.0, 1.0, "m", "face width", lo_open=True))
+    face_width_m: float = field(default=6e-3, metadata=field_spec(0.0, 1.0, "m", "face width", lo_open=True))
     addendum_coefficient: float = field(
-        default=1.0, metadata=_spec(0.0, 2.0, "-", "sun and planet addendum / module", lo_open=True)
+        default=1.0, metadata=field_spec(0.0, 2.0, "-", "sun and planet addendum / module", lo_open=True)
     )
     ring_addendum_coefficient: float = field(
-        default=0.8, metadata=_spec(0.0, 2.0, "-", "ring addendum / module", lo_open=True)
+        default=0.8, metadata=field_spec(0.0, 2.0, "-", "ring addendum / module", lo_open=True)
     )
     dedendum_coefficient: float = field(
-        default=1.25, metadata=_spec(0.0, 2.5, "-", "dedendum / module (all gears)", lo_open=True)
+        default=1.25, metadata=field_spec(0.0, 2.5, "-", "dedendum / module (all gears)", lo_open=True)
     )
     rack_tip_radius_coefficient: float = field(
-        default=0.38, metadata=_spec(0.0, 0.6, "-", "basic-rack tip radius / module (ISO 53 A: 0.38)")
+        default=0.38, metadata=field_spec(0.0, 0.6, "-", "basic-rack tip radius / module (ISO 53 A: 0.38)")
     )
-    backlash_m: float = field(default=20e-6, metadata=_spec(0.0, 1e-3, "m", "normal backlash per mesh"))
+    backlash_m: float = field(default=20e-6, metadata=field_spec(0.0, 1e-3, "m", "normal backlash per mesh"))
     sun_bore_radius_m: float = field(
-        default=4.0e-3, metadata=_spec(0.0, None, "m", "sun bore (shaft) radius", lo_open=True)
+        default=4.0e-3, metadata=field_spec(0.0, None, "m", "sun bore (shaft) radius", lo_open=True)
     )
     planet_bore_radius_m: float = field(
-        default=3.5e-3, metadata=_spec(0.0, None, "m", "planet bore (pin) radius", lo_open=True)
+        default=3.5e-3, metadata=field_spec(0.0, None, "m", "planet bore (pin) radius", lo_open=True)
     )
     ring_outer_radius_m: float = field(
-        default=28.0e-3, metadata=_spec(0.0, None, "m", "ring rim outer radius", lo_open=True)
+        default=28.0e-3, metadata=field_spec(0.0, None, "m", "ring rim outer radius", lo_open=True)
     )
     carrier_inertia_kg_m2: float = field(
         default=1.7e-5,
-        metadata=_spec(0.0, None, "kg m2", "carrier body inertia without the planets", lo_open=True),
+        metadata=field_spec(0.0, None, "kg m2", "carrier body inertia without the planets", lo_open=True),
     )
     gear_mass_override_kg: float | None = field(
         default=None,
-        metadata={**_spec(0.0, None, "kg", "mass used for every gear instead of the pitch cylinder",
-                          lo_open=True), "optional": True},
+        metadata=field_spec(0.0, None, "kg", "mass used for every gear instead of the pitch cylinder",
+                            lo_open=True, optional=True),
     )
 
     # --- derived quantities ---------------------------------------------------------------
@@ -280,7 +229,7 @@ class GearSet(_Validated):
         return tuple(2.0 * math.pi * n / self.n_planets for n in range(self.n_planets))
 
     # --- cross-field rules ----------------------------------------------------------------
-    def _check(self) -> None:
+    def check_rules(self) -> None:
         zs, zp, zr, n = self.sun_teeth, self.planet_teeth, self.ring_teeth, self.n_planets
         if zr != zs + 2 * zp:
             raise ValueError(
@@ -320,10 +269,7 @@ class GearSet(_Validated):
                 f"GearSet.ring_outer_radius_m: value {self.ring_outer_radius_m} m must exceed the "
                 "ring root radius"
             )
-        # Geometric validity (undercut, involute interference) lives with the geometry.
-        from simulator.geometry import check_gear_set
-
-        check_gear_set(self)
+        check_gear_set(self)  # undercut and involute interference
 
 
 # --------------------------------------------------------------------------------------
@@ -337,27 +283,27 @@ def shaft_torsional_stiffness(radius_m: float, length_m: float, shear_modulus_pa
 
 
 @dataclass(frozen=True)
-class DriveLine(_Validated):
+class DriveLine(Validated):
     """The gearbox's installation: input shaft from the motor (or drive) to the sun, output
     shaft from the carrier to the load, the end inertias, and the damping ratios
     (PHYSICS.md section 4, eq. 2.17-2.20 and 2.38-2.39)."""
 
     motor_inertia_kg_m2: float = field(
-        default=8.3e-5, metadata=_spec(0.0, None, "kg m2", "motor rotor + coupling inertia", lo_open=True))
+        default=8.3e-5, metadata=field_spec(0.0, None, "kg m2", "motor rotor + coupling inertia", lo_open=True))
     load_inertia_kg_m2: float = field(
-        default=1.5e-4, metadata=_spec(0.0, None, "kg m2", "load inertia at the output shaft end", lo_open=True))
+        default=1.5e-4, metadata=field_spec(0.0, None, "kg m2", "load inertia at the output shaft end", lo_open=True))
     input_shaft_stiffness_n_m_per_rad: float = field(
-        default=3.89e3, metadata=_spec(0.0, None, "N m/rad", "input shaft torsional stiffness", lo_open=True))
+        default=3.89e3, metadata=field_spec(0.0, None, "N m/rad", "input shaft torsional stiffness", lo_open=True))
     output_shaft_stiffness_n_m_per_rad: float = field(
-        default=1.27e4, metadata=_spec(0.0, None, "N m/rad", "output shaft torsional stiffness", lo_open=True))
+        default=1.27e4, metadata=field_spec(0.0, None, "N m/rad", "output shaft torsional stiffness", lo_open=True))
     shaft_damping_ratio: float = field(
-        default=0.05, metadata=_spec(0.0, 1.0, "-", "shaft damping ratio (on the two-body mode)"))
+        default=0.05, metadata=field_spec(0.0, 1.0, "-", "shaft damping ratio (on the two-body mode)"))
     mesh_damping_ratio: float = field(
-        default=0.1, metadata=_spec(0.0, 1.0, "-", "mesh damping ratio zeta (thesis 0.1)"))
+        default=0.1, metadata=field_spec(0.0, 1.0, "-", "mesh damping ratio zeta (thesis 0.1)"))
 
 
 @dataclass(frozen=True)
-class GearboxParameters(_Validated):
+class GearboxParameters(Validated):
     """Everything the gearbox layers need: gear set, material, lubricant, drive line, crack
     geometry."""
 
@@ -368,7 +314,7 @@ class GearboxParameters(_Validated):
     drive_line: DriveLine = field(default_factory=DriveLine)
     crack_angle_deg: float = field(
         default=90.0,
-        metadata=_spec(0.0, 90.0, "deg", "crack direction to the tooth centreline (90 = across)",
+        metadata=field_spec(0.0, 90.0, "deg", "crack direction to the tooth centreline (90 = across)",
                        lo_open=True),
     )
 

@@ -41,7 +41,7 @@ import numba
 import numpy as np
 from scipy import signal
 
-from simulator.params import _spec, _Validated
+from simulator.validation import Validated, field_spec
 
 __all__ = [
     "ARCMIN_RAD",
@@ -71,16 +71,6 @@ __all__ = [
 ARCMIN_RAD = math.pi / (180.0 * 60.0)
 
 DRIFT_MODELS = ("none", "random_walk", "linear")
-
-
-def _int_range(lo: int, hi: int, unit: str, doc: str):
-    meta = _spec(lo, hi, unit, doc)
-    meta["integer"] = True
-    return meta
-
-
-def _optional(meta: dict) -> dict:
-    return {**meta, "optional": True}
 
 
 # --------------------------------------------------------------------------------------
@@ -139,7 +129,7 @@ class Measurement:
 
 
 @dataclass(frozen=True)
-class ChannelSensor(_Validated):
+class ChannelSensor(Validated):
     """A sampled analog channel: bandwidth, anti-alias filter, errors, ADC.
 
     The defaults are the phase-current channel of EMA-PARAMETERS.md section 7 (closed-loop
@@ -152,34 +142,34 @@ class ChannelSensor(_Validated):
     unit: str = "A"
     truth_key: str = "ia_a"
     sample_rate_hz: float = field(  # sheet s.7 "dataset sample rate (PHM)": 8 kHz
-        default=8000.0, metadata=_spec(0.0, 1e9, "Hz", "output sample rate", lo_open=True))
+        default=8000.0, metadata=field_spec(0.0, 1e9, "Hz", "output sample rate", lo_open=True))
     adc_bits: int = field(  # sheet s.7 "current ADC": 12 bit
-        default=12, metadata=_int_range(1, 32, "bit", "ADC resolution"))
+        default=12, metadata=field_spec(1, 32, "bit", "ADC resolution", integer=True))
     full_scale_lo: float = field(  # sheet s.7 "phase current sensor": range +-30 A
-        default=-30.0, metadata=_spec(None, None, "unit", "lower end of the ADC range"))
+        default=-30.0, metadata=field_spec(None, None, "unit", "lower end of the ADC range"))
     full_scale_hi: float = field(
-        default=30.0, metadata=_spec(None, None, "unit", "upper end of the ADC range"))
+        default=30.0, metadata=field_spec(None, None, "unit", "upper end of the ADC range"))
     aa_order: int = field(  # sheet s.7 "anti-alias filter (dataset channel)": 2nd order
-        default=2, metadata=_int_range(0, 10, "-", "anti-alias Butterworth order (0 = none)"))
+        default=2, metadata=field_spec(0, 10, "-", "anti-alias Butterworth order (0 = none)", integer=True))
     aa_cutoff_hz: float = field(  # sheet s.7 "anti-alias filter": fc 3 kHz
-        default=3000.0, metadata=_spec(0.0, None, "Hz", "anti-alias -3 dB cutoff", lo_open=True))
+        default=3000.0, metadata=field_spec(0.0, None, "Hz", "anti-alias -3 dB cutoff", lo_open=True))
     bandwidth_hz: float | None = field(  # sheet s.7: DC-150 kHz at -1 dB -> -3 dB 295 kHz
         default=150e3 / math.sqrt(10 ** 0.1 - 1.0),
-        metadata=_optional(_spec(0.0, None, "Hz", "sensor first-order -3 dB bandwidth",
-                                 lo_open=True)))
+        metadata=field_spec(0.0, None, "Hz", "sensor first-order -3 dB bandwidth",
+                            lo_open=True, optional=True))
     offset_sigma: float = field(  # sheet s.7: offset +-0.15 A, read as a 3-sigma bound
-        default=0.05, metadata=_spec(0.0, None, "unit", "per-unit offset standard deviation"))
+        default=0.05, metadata=field_spec(0.0, None, "unit", "per-unit offset standard deviation"))
     gain_error_sigma: float = field(  # sheet s.7: accuracy +-1.5 % I_PN, as 3 sigma (estimate)
-        default=0.005, metadata=_spec(0.0, 0.5, "-", "per-unit relative gain error std"))
+        default=0.005, metadata=field_spec(0.0, 0.5, "-", "per-unit relative gain error std"))
     noise_rms: float = field(  # sheet s.7 "current sensor noise (model)": 0.1 % FS = 30 mA
-        default=0.03, metadata=_spec(0.0, None, "unit", "white noise rms per sample"))
+        default=0.03, metadata=field_spec(0.0, None, "unit", "white noise rms per sample"))
     drift_model: str = "none"
     drift_per_hour: float = field(
         default=0.0,
-        metadata=_spec(None, None, "unit/h",
+        metadata=field_spec(None, None, "unit/h",
                        "linear: rate per hour; random_walk: rms after one hour"))
 
-    def _check(self) -> None:
+    def check_rules(self) -> None:
         if not self.full_scale_hi > self.full_scale_lo:
             raise ValueError(
                 f"ChannelSensor.full_scale_hi: value {self.full_scale_hi!r} must exceed "
@@ -359,7 +349,7 @@ def _torque_channel() -> ChannelSensor:
 
 
 @dataclass(frozen=True)
-class TorqueSensor(_Validated):
+class TorqueSensor(Validated):
     """Magnetostrictive torque sensor on the carrier shaft (EMA-PARAMETERS.md section 7).
 
     Transfer (``torque_transfer``): static linearity error (odd cubic, zero at 0 and +-FS,
@@ -372,15 +362,15 @@ class TorqueSensor(_Validated):
     channel: ChannelSensor = field(default_factory=_torque_channel)
     carrier_angle_key: str = "carrier_angle_rad"
     linearity_fs_fraction: float = field(  # sheet s.7 "torque sensor linearity": 1 % of rated
-        default=0.01, metadata=_spec(0.0, 0.2, "-", "peak linearity error / FS"))
+        default=0.01, metadata=field_spec(0.0, 0.2, "-", "peak linearity error / FS"))
     hysteresis_fs_fraction: float = field(  # sheet s.7 "torque sensor hysteresis": 0.5 % FS
-        default=0.005, metadata=_spec(0.0, 0.2, "-", "hysteresis loop width / FS"))
+        default=0.005, metadata=field_spec(0.0, 0.2, "-", "hysteresis loop width / FS"))
     ripple_fs_fraction: float = field(  # sheet s.7 "rotational ripple": 0.5 % FS
-        default=0.005, metadata=_spec(0.0, 0.2, "-", "rotational ripple amplitude / FS"))
+        default=0.005, metadata=field_spec(0.0, 0.2, "-", "rotational ripple amplitude / FS"))
     ripple_order: int = field(  # sheet s.7: once per carrier revolution
-        default=1, metadata=_int_range(1, 1000, "-", "ripple cycles per carrier revolution"))
+        default=1, metadata=field_spec(1, 1000, "-", "ripple cycles per carrier revolution", integer=True))
 
-    def _check(self) -> None:
+    def check_rules(self) -> None:
         if not isinstance(self.channel, ChannelSensor):
             raise ValueError(f"TorqueSensor.channel: value {self.channel!r} must be a "
                              "ChannelSensor")
@@ -452,7 +442,7 @@ def _rdc_speed_channel() -> ChannelSensor:
 
 
 @dataclass(frozen=True)
-class ResolverRDC(_Validated):
+class ResolverRDC(Validated):
     """Brushless resolver on the motor shaft with an AD2S1210-class tracking RDC.
 
     The resolver angle theta_r = resolver_speed * theta_m (1X, or 4X matched to the pole
@@ -468,22 +458,22 @@ class ResolverRDC(_Validated):
     name: str = "motor_angle"
     angle_key: str = "motor_angle_rad"
     sample_rate_hz: float = field(  # sheet s.7 "dataset sample rate": 8 kHz
-        default=8000.0, metadata=_spec(0.0, 1e9, "Hz", "angle sample rate", lo_open=True))
+        default=8000.0, metadata=field_spec(0.0, 1e9, "Hz", "angle sample rate", lo_open=True))
     angle_bits: int = field(  # PHYSICS.md s.8 "16-bit resolver"; sheet s.7 RDC: 16 bit max
-        default=16, metadata=_int_range(4, 32, "bit", "angle word resolution"))
+        default=16, metadata=field_spec(4, 32, "bit", "angle word resolution", integer=True))
     resolver_speed: int = field(  # sheet s.7 "resolver": 1-speed (or 4X matched to p)
-        default=1, metadata=_int_range(1, 64, "-", "electrical cycles per mechanical rev"))
+        default=1, metadata=field_spec(1, 64, "-", "electrical cycles per mechanical rev", integer=True))
     accuracy_arcmin: float = field(  # sheet s.7: resolver +-10 arcmin + RDC +-2.5 arcmin
-        default=12.5, metadata=_spec(0.0, 600.0, "arcmin", "peak angle accuracy error"))
+        default=12.5, metadata=field_spec(0.0, 600.0, "arcmin", "peak angle accuracy error"))
     error_harmonics: tuple[int, ...] = (1, 2)  # estimate: 1st and 2nd electrical harmonics
     angle_noise_rms_arcmin: float = field(  # estimate: the "+1 LSB" of the RDC accuracy row
         default=21600.0 / 2**16,
-        metadata=_spec(0.0, 600.0, "arcmin", "angle-word noise rms per sample"))
+        metadata=field_spec(0.0, 600.0, "arcmin", "angle-word noise rms per sample"))
     tracking_bandwidth_hz: float = field(  # derived: AD2S1210 Table 29 16-bit loop, see below
-        default=223.0, metadata=_spec(0.0, None, "Hz", "angle tracking -3 dB bandwidth",
+        default=223.0, metadata=field_spec(0.0, None, "Hz", "angle tracking -3 dB bandwidth",
                                       lo_open=True))
     damping_ratio: float = field(  # derived: 1.6 dB peaking of the AD2S1210 16-bit loop
-        default=0.85, metadata=_spec(0.0, 10.0, "-", "tracking loop damping ratio",
+        default=0.85, metadata=field_spec(0.0, 10.0, "-", "tracking loop damping ratio",
                                      lo_open=True))
     speed: ChannelSensor = field(default_factory=_rdc_speed_channel)
     # tracking_bandwidth_hz: the AD2S1210 loop G = Ka (1 + s t1)/(s^2 (1 + s t2)) with the
@@ -491,7 +481,7 @@ class ResolverRDC(_Validated):
     # has a closed-loop -3 dB at 179 Hz; scaled to the 10.24 MHz clock of the sheet's
     # 3125 rps figure: 223 Hz (estimate: loop constants scale with the clock).
 
-    def _check(self) -> None:
+    def check_rules(self) -> None:
         h = self.error_harmonics
         if (not isinstance(h, tuple) or not h
                 or any(isinstance(k, bool) or not isinstance(k, int) or k < 1 for k in h)):
@@ -626,13 +616,13 @@ def _outputs(sensor: Sensor) -> tuple[str, ...]:
 
 
 @dataclass(frozen=True)
-class SensorSuite(_Validated):
+class SensorSuite(Validated):
     """A set of sensors measured together; output names must be unique."""
 
     name: str = "custom"
     sensors: tuple[Sensor, ...] = ()
 
-    def _check(self) -> None:
+    def check_rules(self) -> None:
         seen: set[str] = set()
         for s in self.sensors:
             if not isinstance(s, (ChannelSensor, TorqueSensor, ResolverRDC)):
