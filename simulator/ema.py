@@ -24,7 +24,7 @@ side as a carrier torque F lead / (2 pi) / eta_s while it opposes the motion and
 F lead eta_s' / (2 pi) while it aids it (back-driven screw), blended smoothly through zero
 speed. Positive carrier rotation extends the flap.
 
-Integration: the gearbox kernel's RK4 step (``simulator.gearbox``; quasi-static sun and planet
+Integration: the gearbox kernel's RK4 step (``simulator.gearbox.kernels``; quasi-static sun and planet
 deviations by default, ``actuator_gearbox_model``) with the electrical states
 advanced alongside by RK4 at the same step (rotor speed frozen over the step: the step is
 ~1e-3 of the electrical time constant). Outputs are trapezoidal block averages decimated to
@@ -41,6 +41,7 @@ import numpy as np
 
 from simulator import gearbox as G
 from simulator.gearbox import FULL, QUASI_STATIC
+from simulator.gearbox import kernels as K
 from simulator.missions import FlapLinkage, MissionProfile
 from simulator.params import GearboxParameters, preset
 from simulator.validation import Validated, field_spec
@@ -193,10 +194,10 @@ def _fill_channels(kind, q, qd, wraps, i_d, i_q, vd, vq, f, t_load, flap_cmd, au
     n_aux = aux.shape[0]
     for c in range(n_aux):
         cur[c] = aux[c]
-    period = p[G.P_PERIOD]
+    period = p[K.P_PERIOD]
     theta_l = q[0] + wraps * period
     theta_c = theta_l + q[1]
-    theta_m = e[E_RATIO] * theta_c + G._motor_twist(kind, q, p)
+    theta_m = e[E_RATIO] * theta_c + K.motor_twist(kind, q, p)
     pp = e[E_P]
     th_e = pp * theta_m
     ia = math.cos(th_e) * i_d - math.sin(th_e) * i_q
@@ -220,7 +221,7 @@ def _fill_channels(kind, q, qd, wraps, i_d, i_q, vd, vq, f, t_load, flap_cmd, au
     cur[o + 15] = t_load
 
 
-# One compiled entry point per gearbox model, chosen in Python (``_EMA_KERNELS``), so a run
+# One compiled entry point per gearbox model, chosen in Python (``EMA_KERNELS``), so a run
 # compiles only its own model's kernel (a run-time branch here would compile both: about
 # 70 s of a fresh install's first run); ``_ema_kernel_kind`` gets the kind as a literal.
 @numba.njit(cache=True)
@@ -249,10 +250,10 @@ def _ema_kernel_kind(kind, q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_
     kind = numba.literally(kind)  # one compiled kernel per gearbox model
     n_ch = out.shape[1]
     n_aux = n_ch - N_EMA_CH
-    aux, scratch, gen, phys, buf, k1, qs, qds, bps = G._workspace(q.shape[0], n_aux, psi.shape[0])
+    aux, scratch, gen, phys, buf, k1, qs, qds, bps = K.workspace(q.shape[0], n_aux, psi.shape[0])
     acc = np.zeros(n_ch)
     cur = np.zeros(n_ch)
-    period = p[G.P_PERIOD]
+    period = p[K.P_PERIOD]
     ratio = e[E_RATIO]
     pp = e[E_P]
     wraps = wraps0
@@ -270,8 +271,8 @@ def _ema_kernel_kind(kind, q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_
     k_step = 0
     for k in range(n_ctrl):
         # ---- samples at t_k, control laws (applied from the next period on)
-        theta_m = ratio * (q[0] + wraps * period + q[1]) + G._motor_twist(kind, q, p)
-        w_m = ratio * (qd[0] + qd[1]) + G._motor_twist(kind, qd, p)
+        theta_m = ratio * (q[0] + wraps * period + q[1]) + K.motor_twist(kind, q, p)
+        w_m = ratio * (qd[0] + qd[1]) + K.motor_twist(kind, qd, p)
         flap_cmd = pos_ref[k] / ratio * e[E_FPC]
         if mode == 0 and k % int(e[E_DIV_P]) == 0:
             w_ref = _clamp(speed_ff[k] + e[E_KPP] * (pos_ref[k] - theta_m), e[E_WLIM])
@@ -305,15 +306,15 @@ def _ema_kernel_kind(kind, q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_
         s = f * qd[0] / (abs(f) * e[E_W0] + 1e-12)
         s = min(max(s, -1.0), 1.0)
         t_load = f * e[E_LEAD] / (2 * math.pi) * (0.5 * (1 + s) / e[E_ETA] + 0.5 * (1 - s) * e[E_ETA_BACK])
-        p[G.P_TLOAD] = t_load
+        p[K.P_TLOAD] = t_load
         # ---- mechanical steps
         for s_i in range(n_sub):
             t = k_step * dt
-            w_m = ratio * (qd[0] + qd[1]) + G._motor_twist(kind, qd, p)
+            w_m = ratio * (qd[0] + qd[1]) + K.motor_twist(kind, qd, p)
             id0, iq0 = i_d, i_q
             i_d, i_q = _electrical_rk4(i_d, i_q, vd, vq, pp * w_m, e, dt)
-            p[G.P_TIN] = 1.5 * pp * e[E_PSI] * 0.5 * (iq0 + i_q)
-            G._model_rhs(kind, t, q, qd, p, psi, minv, tab, k1, aux, gen, phys, True)
+            p[K.P_TIN] = 1.5 * pp * e[E_PSI] * 0.5 * (iq0 + i_q)
+            K.model_rhs(kind, t, q, qd, p, psi, minv, tab, k1, aux, gen, phys, True)
             _fill_channels(kind, q, qd, wraps, id0, iq0, vd, vq, f, t_load, flap_cmd, aux, p, e, cur)
             if s_i % steps_per_block == 0:
                 if k_step > 0:
@@ -326,14 +327,14 @@ def _ema_kernel_kind(kind, q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_
                 for c in range(n_ch):
                     acc[c] += cur[c]
             q_prev0 = q[0]
-            G._step(kind, t, q, qd, dt, p, psi, minv, tab, k1, buf, scratch, gen, phys, qs, qds, bps)
+            K.model_step(kind, t, q, qd, dt, p, psi, minv, tab, k1, buf, scratch, gen, phys, qs, qds, bps)
             if q[0] < q_prev0 - 0.5 * period:
                 wraps += 1
             elif q[0] > q_prev0 + 0.5 * period:
                 wraps -= 1
             k_step += 1
     # close the last block with the final state
-    G._model_rhs(kind, k_step * dt, q, qd, p, psi, minv, tab, k1, aux, gen, phys, True)
+    K.model_rhs(kind, k_step * dt, q, qd, p, psi, minv, tab, k1, aux, gen, phys, True)
     _fill_channels(kind, q, qd, wraps, i_d, i_q, vd, vq, f, t_load, flap_cmd, aux, p, e, cur)
     for c in range(n_ch):
         out[blk, c] = (acc[c] + 0.5 * cur[c]) / steps_per_block
@@ -344,7 +345,8 @@ def _ema_kernel_kind(kind, q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_
 # Python side
 # ---------------------------------------------------------------------------------------------
 
-_EMA_KERNELS = {FULL: _ema_kernel_full, QUASI_STATIC: _ema_kernel_quasi_static}
+#: The actuator kernel of each gearbox model kind (one compiled entry point per kind).
+EMA_KERNELS = {FULL: _ema_kernel_full, QUASI_STATIC: _ema_kernel_quasi_static}
 
 
 @dataclass
@@ -449,8 +451,8 @@ def simulate_ema(actuator: ActuatorParameters, mission: MissionProfile, t_start_
     case = G.GearboxCase(sun_speed_rpm=0.0, input_torque_nm=t_in0, crack_depth_m=crack_depth_m,
                          temperature_c=temperature_c, load="torque", load_torque_nm=t_load0,
                          friction_speed_rpm=w_move * 60 / (2 * math.pi))
-    p, q0, qd0, tab, info = model._case_vector(case)
-    period = p[G.P_PERIOD]
+    p, q0, qd0, tab, info = model.case_vector(case)
+    period = p[K.P_PERIOD]
     theta_l0 = float(flap_cmd[0]) / fpc - q0[1]
     wraps0 = int(math.floor(theta_l0 / period))
     q0[0] = theta_l0 - wraps0 * period
@@ -480,11 +482,11 @@ def simulate_ema(actuator: ActuatorParameters, mission: MissionProfile, t_start_
     out = np.empty((n_blocks, n_ch))  # the kernel writes every block
     psi = np.asarray(gs.planet_angles_rad)
     mode_i = {"position": 0, "speed": 1, "current": 2}[mode]
-    _EMA_KERNELS[model.kind](q0, qd0, wraps0, 0.0, iq0, ctrl0, dt, n_sub, spb, n_ctrl, p, psi, model.minv_for(case),
+    EMA_KERNELS[model.kind](q0, qd0, wraps0, 0.0, iq0, ctrl0, dt, n_sub, spb, n_ctrl, p, psi, model.minv_for(case),
                              tab, e, mode_i, pos_ref, speed_ff, speed_ref, iq_ref, force, out)
     if not np.all(np.isfinite(out)):
         raise FloatingPointError(f"actuator simulation diverged (mission {mission.name}, t {t_start_s} s)")
-    names = G.CHANNELS + G._planet_channels(n_pl) + EMA_CHANNELS
+    names = G.CHANNELS + G.planet_channels(n_pl) + EMA_CHANNELS
     if not planet_channels:  # only the planet channels that make truth channels
         keep = [k for k, name in enumerate(names) if not name.endswith(tuple(f"_{j + 1}" for j in range(n_pl)))
                 or name.startswith(("truth_cracked_tooth_force_n_", "sun_planet_stiffness_n_per_m_"))]

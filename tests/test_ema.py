@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pytest
 
-from simulator import gearbox as G
 from simulator.ema import ActuatorParameters, ControlParameters, actuator_gearbox_model, ema_actuator, simulate_ema
 from simulator.losses import stage_efficiency
 from simulator.missions import mission

@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from simulator.gearbox import GearboxCase, GearboxModel, simulate_gearbox, simulate_gearbox_batch
+from simulator.gearbox import GearboxCase, GearboxModel, n_channels, simulate_gearbox, simulate_gearbox_batch
+from simulator.gearbox.kernels import integrate_states
 from simulator.losses import stage_efficiency
 from simulator.params import preset
 
@@ -45,7 +46,6 @@ def test_energy_is_conserved_to_integrator_accuracy(name):
     drift = []
     for frac in (1 / 8, 1 / 16):
         h = m.max_stable_step_s() * frac
-        p, q0, qd0, tab, _ = m._case_vector(case)
         _, q, qd = _perturbed_states(m, case, int(duration / h), h)
         e = m.energy_j(q, qd)
         e_rigid = 0.5 * qd[0, 0] ** 2 * m.mass_matrix[0, 0]
@@ -55,9 +55,7 @@ def test_energy_is_conserved_to_integrator_accuracy(name):
 
 
 def _perturbed_states(m, case, n_steps, h):
-    from simulator.gearbox import _integrate_states, n_channels
-
-    p, q0, qd0, tab, _ = m._case_vector(case)
+    p, q0, qd0, tab, _ = m.case_vector(case)
     q0 = q0.copy()
     q0[1] += 1e-4  # output shaft twist
     q0[2] += 1e-6  # sun deviation (m)
@@ -65,7 +63,7 @@ def _perturbed_states(m, case, n_steps, h):
     q0[4] -= 0.5e-6  # planet 1
     psi = np.asarray(m.params.gear_set.planet_angles_rad)
     n_aux = n_channels(m.params.gear_set.n_planets)
-    q, qd = _integrate_states(m.kind, q0, qd0, h, n_steps, p, psi, m.minv_for(case), tab, n_aux)
+    q, qd = integrate_states(m.kind, q0, qd0, h, n_steps, p, psi, m.minv_for(case), tab, n_aux)
     return None, q, qd
 
 

@@ -1,0 +1,722 @@
+"""The gearbox model on the Python side (``simulator.gearbox``, whose docstring gives the
+equations): model assembly (mass matrix, mesh tables, damping, step), operating points, results,
+the output decimation filters, and single and batch simulation through the compiled kernels
+(``simulator.gearbox.kernels``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from simulator.gearbox import kernels as K
+from simulator.gearbox.kernels import CHANNELS, FULL, QUASI_STATIC, n_channels, planet_channels
+from simulator.geometry import planet_ring_mesh, sun_planet_mesh
+from simulator.losses import (
+    LossParameters,
+    mesh_friction_coefficient,
+    stage_efficiency,
+    tare_torque_nm,
+    windage_torque_nm,
+)
+from simulator.params import GearboxParameters
+from simulator.stiffness import StiffnessTables, build_stiffness_tables, constant_mesh_stiffness
+
+__all__ = [
+    "FULL",
+    "QUASI_STATIC",
+    "FIDELITIES",
+    "DECIMATION",
+    "QS_DECIMATION",
+    "TABLE_NODES_PER_CYCLE",
+    "OMEGA_DT",
+    "QS_OMEGA_DT",
+    "CHANNELS",
+    "n_channels",
+    "planet_channels",
+    "decimation_filter",
+    "block_decimation_filter",
+    "fir_decimate",
+    "decimate_samples",
+    "GearboxCase",
+    "GearboxResult",
+    "GearboxModel",
+    "start_time_s",
+    "simulate_gearbox",
+    "simulate_gearbox_batch",
+]
+
+#: Output decimation: blocks at 4 x the output rate, then a zero-phase FIR decimation by 4;
+#: 2 for the quasi-static model, whose step may reach half the output period.
+DECIMATION = 4
+QS_DECIMATION = 2
+
+#: Mesh-table resolution: nodes per mesh cycle (stiffness jumps at contact start and end are
+#: resolved to 1/512 of a mesh cycle, far below one solver step).
+TABLE_NODES_PER_CYCLE = 512
+
+#: Accuracy criterion of the fixed step: omega_max dt (RK4 relative frequency error
+#: (omega dt)^4 / 120 = 0.8 % on the top mode, 1e-4 at a third of it; convergence checked
+#: by halving the step in tests/test_gearbox.py).
+OMEGA_DT = 1.0
+
+#: The same for the quasi-static model, whose top retained mode (the input-shaft mode, 6.3 kHz
+#: for the ``ema`` preset) lies above the recorded band: RK4's frequency error on it is
+#: (omega dt)^4 / 120 = 2.4 % and its numerical damping ratio about 2 %, far inside the
+#: stability limit 2.83; the in-band output converges (docs/validation.md, "Quasi-static gearbox").
+QS_OMEGA_DT = 1.3
+
+#: Model fidelities (``GearboxModel(fidelity=...)``) and their kernel kinds.
+FIDELITIES = {"full": FULL, "quasi_static": QUASI_STATIC}
+
+
+def decimation_filter(factor: int) -> np.ndarray:
+    """Hamming-windowed sinc low-pass with 20 x factor + 1 taps and its cut-off at the new
+    Nyquist frequency (the filter scipy's ``decimate(..., ftype='fir')`` designs)."""
+    taps = 20 * factor + 1
+    n = np.arange(taps) - (taps - 1) / 2
+    h = np.sinc(n / factor) * np.hamming(taps)
+    return h / h.sum()
+
+
+def block_decimation_filter(factor: int, steps_per_block: int) -> np.ndarray:
+    """``decimation_filter`` with the droop of the kernels' block averages equalised: the
+    trapezoidal average of ``steps_per_block`` steps has the response 1 - (omega sigma)^2 / 2 + ...
+    (sigma^2 its time variance); the 3-tap filter [-a, 1 + 2a, -a] at the block rate, with
+    a = sigma^2 / (2 T_block^2), cancels that term (one step per block, the quasi-static
+    default: 0.4 % droop at a tenth of the block rate instead of 4.9 %)."""
+    w = np.full(steps_per_block + 1, 1.0)
+    w[0] = w[-1] = 0.5
+    w /= w.sum()
+    t = np.arange(steps_per_block + 1) / steps_per_block - 0.5  # in block periods
+    a = 0.5 * float(np.sum(w * t * t))
+    return np.convolve(decimation_filter(factor), [-a, 1.0 + 2.0 * a, -a])
+
+
+def fir_decimate(x: np.ndarray, factor: int) -> np.ndarray:
+    """Zero-phase FIR decimation along the last axis of a 2-D array with ``decimation_filter``,
+    evaluated only at the kept samples; the ends are padded with the edge values."""
+    return decimate_samples(np.ascontiguousarray(x.T), factor)
+
+
+def decimate_samples(xs: np.ndarray, factor: int, columns=None, start: int = 0,
+                     steps_per_block: int | None = None) -> np.ndarray:
+    """``fir_decimate`` of sample-major data xs (samples, channels), the kernels' block layout,
+    for the channel indices ``columns`` (default all), output samples from ``start`` on (the
+    ones before, e.g. a discarded start-up, are not computed); returns (channels, samples).
+    ``steps_per_block``: xs are the kernels' block averages of that many steps, whose droop is
+    equalised (``block_decimation_filter``)."""
+    cols = np.arange(xs.shape[1]) if columns is None else np.asarray(columns, dtype=np.int64)
+    if factor == 1:
+        return np.ascontiguousarray(xs[start:, cols].T)
+    h = decimation_filter(factor) if steps_per_block is None else block_decimation_filter(factor, steps_per_block)
+    out = np.empty((cols.size, max((xs.shape[0] + factor - 1) // factor - start, 0)))
+    K.fir_decimate_into(xs, h, factor, cols, start, out)
+    return out
+
+
+def _jump_cell_edges(contact_ratio: float) -> np.ndarray:
+    """Edges, as fractions of a mesh cycle, of the table cells across which the mesh stiffness
+    jumps: a pair enters at the node xi = 0 (cell [-1/M, 0]) and leaves at xi = eps (the cell
+    that contains frac(eps))."""
+    m = TABLE_NODES_PER_CYCLE
+    exit_cell = math.floor((contact_ratio % 1.0) * m) / m
+    return np.array([1.0 - 1.0 / m, 0.0, exit_cell, exit_cell + 1.0 / m]) % 1.0
+
+
+# ---------------------------------------------------------------------------------------------
+# model assembly, cases, results
+# ---------------------------------------------------------------------------------------------
+
+#: Coordinates of the quasi-static model among the full model's q = [theta_L, e_out, u_s,
+#: e_in, u_n]: theta_L, e_out and e_m = e_in + u_s / r_bs.
+_QS_RETAINED = [0, 1, 3]
+
+
+@dataclass(frozen=True)
+class GearboxCase:
+    """One operating point of the bench: torque on the motor side, output speed held by a
+    dynamometer (``load="speed"``) or a torque on the load inertia (``load="torque"``)."""
+
+    sun_speed_rpm: float
+    input_torque_nm: float
+    crack_depth_m: float = 0.0
+    temperature_c: float = 20.0
+    load: str = "speed"
+    load_torque_nm: float | None = None
+    """For ``load="torque"``: torque on the load inertia (default i x input torque)."""
+    initial_carrier_angle_rad: float = 0.0
+    input_torque_amplitude_nm: float = 0.0
+    """Optional sinusoidal part of the input torque, T_in(t) = T + A sin(2 pi f t)."""
+    input_torque_frequency_hz: float = 0.0
+    friction_speed_rpm: float | None = None
+    """Sun speed at which the friction coefficient is evaluated (default: sun_speed_rpm);
+    for runs that start from rest or vary their speed."""
+
+    def __post_init__(self):
+        if self.load not in ("speed", "torque"):
+            raise ValueError(f"GearboxCase.load: value {self.load!r} must be 'speed' or 'torque'")
+        if not math.isfinite(self.sun_speed_rpm) or abs(self.sun_speed_rpm) > 2e4:
+            raise ValueError(f"GearboxCase.sun_speed_rpm: value {self.sun_speed_rpm!r} must be finite, |n| <= 20000 rpm")
+        if not math.isfinite(self.input_torque_nm):
+            raise ValueError(f"GearboxCase.input_torque_nm: value {self.input_torque_nm!r} must be finite")
+        if self.crack_depth_m < 0:
+            raise ValueError(f"GearboxCase.crack_depth_m: value {self.crack_depth_m!r} must be >= 0")
+
+
+@dataclass
+class GearboxResult:
+    """Decimated signals of one simulation (SI units, names carry the unit)."""
+
+    time_s: np.ndarray
+    signals: dict[str, np.ndarray]
+    sample_rate_hz: float
+    case: GearboxCase
+    params: GearboxParameters
+    solver_step_s: float
+    f_mesh_hz: float
+    f_sp_hz: float
+    friction_coefficient_sun_planet: float
+    friction_coefficient_planet_ring: float
+    info: dict = field(default_factory=dict)
+
+    @property
+    def efficiency(self) -> float:
+        """Mean output power over mean input power (motor side)."""
+        p_out = np.mean(self.signals["output_torque_nm"] * self.signals["load_speed_rad_s"])
+        p_in = np.mean(self.case.input_torque_nm * self.signals["motor_speed_rad_s"])
+        return float(p_out / p_in)
+
+    def to_frame(self):
+        import pandas as pd
+
+        return pd.DataFrame({"time_s": self.time_s, **self.signals})
+
+
+class GearboxModel:
+    """The gearbox and drive line of a preset, ready to simulate (stiffness tables, mass
+    matrix, time step). ``stiffness``: 'potential_energy' (default), 'kuang_yang', or
+    'constant' (ISO mean, time-invariant; for the conservation check). ``fidelity``: 'full'
+    (every coordinate dynamic) or 'quasi_static' (the sun's and planets' local deviations
+    algebraic, ``simulator.gearbox.kernels``: drops the local modes, which allows a ~6x longer step)."""
+
+    def __init__(self, params: GearboxParameters, stiffness: str = "potential_energy",
+                 losses=None, include_losses: bool = True, backlash: bool = True,
+                 damping: bool = True, tables: StiffnessTables | None = None,
+                 sign_smoothing_speed_rad_s: float = 0.1, fidelity: str = "full"):
+        if fidelity not in FIDELITIES:
+            raise ValueError(f"fidelity: value {fidelity!r} must be one of {', '.join(map(repr, FIDELITIES))}")
+        self.fidelity = fidelity
+        self.kind = FIDELITIES[fidelity]
+        self.params = params
+        self.stiffness = stiffness
+        self.losses = losses if losses is not None else LossParameters()
+        self.include_losses = include_losses
+        self.backlash = backlash
+        self.damping = damping
+        self.w0 = sign_smoothing_speed_rad_s
+        if stiffness not in ("potential_energy", "kuang_yang", "constant"):
+            raise ValueError(
+                f"stiffness: value {stiffness!r} must be 'potential_energy', 'kuang_yang' or 'constant'")
+        gs = params.gear_set
+        self.sp, self.rp = sun_planet_mesh(gs), planet_ring_mesh(gs)
+        if tables is None:
+            method = "kuang_yang" if stiffness == "kuang_yang" else "potential_energy"
+            tables = build_stiffness_tables(params, method=method)
+        self.tables = tables
+        self._assemble()
+
+    # --- mass matrix and linearised frequencies ----------------------------------------------
+    def _assemble(self):
+        gs, mat, dl = self.params.gear_set, self.params.material, self.params.drive_line
+        n_pl = gs.n_planets
+        n = 4 + n_pl
+        i = gs.ratio
+        rbs = self.sp.gear1.base_radius_m
+        rbp = self.sp.gear2.base_radius_m
+        self.rbs, self.rbp, self.rbr = rbs, rbp, self.rp.gear2.base_radius_m
+        i_s = gs.inertia_kg_m2("sun", mat)
+        i_p = gs.inertia_kg_m2("planet", mat)
+        i_c = gs.carrier_inertia_kg_m2 + gs.planet_orbital_inertia_kg_m2(mat)
+        self.inertias = {"motor": dl.motor_inertia_kg_m2, "sun": i_s, "planet": i_p,
+                         "carrier": i_c, "load": dl.load_inertia_kg_m2}
+        # physical angles [theta_L, theta_c, theta_s, theta_m, q_1..q_N] = A q
+        a = np.zeros((n, n))
+        a[0, 0] = 1.0
+        a[1, 0] = a[1, 1] = 1.0
+        a[2, 0] = a[2, 1] = i
+        a[2, 2] = 1.0 / rbs
+        a[3, :] = a[2, :]
+        a[3, 3] = 1.0
+        zr_zp = gs.ring_teeth / gs.planet_teeth
+        for j in range(n_pl):
+            a[4 + j, 0] = a[4 + j, 1] = zr_zp
+            a[4 + j, 4 + j] = 1.0 / rbp
+        m_phys = np.zeros((n, n))
+        m_phys[0, 0] = dl.load_inertia_kg_m2
+        m_phys[1, 1] = i_c + n_pl * i_p
+        m_phys[2, 2] = i_s
+        m_phys[3, 3] = dl.motor_inertia_kg_m2
+        for j in range(n_pl):
+            m_phys[4 + j, 4 + j] = i_p
+            m_phys[1, 4 + j] = m_phys[4 + j, 1] = -i_p
+        self.a_mat = a
+        self.mass_matrix = a.T @ m_phys @ a
+        self.minv_torque = np.linalg.inv(self.mass_matrix)
+        self.minv_speed = np.zeros((n, n))
+        self.minv_speed[1:, 1:] = np.linalg.inv(self.mass_matrix[1:, 1:])
+        # quasi-static model: rigid-body mass matrix in [theta_L, e_out, e_m] (the same rows of
+        # the full model's, u = 0) and the sun's / planets' inertial loads per carrier acceleration
+        m_r = self.mass_matrix[np.ix_(_QS_RETAINED, _QS_RETAINED)]
+        self.qs_minv_torque = np.linalg.inv(m_r)
+        self.qs_minv_speed = np.zeros((3, 3))
+        self.qs_minv_speed[1:, 1:] = np.linalg.inv(m_r[1:, 1:])
+        self.qs_sun_load = i_s * i / rbs
+        self.qs_planet_load = i_p / rbp * (zr_zp - 1.0)
+        # mesh stiffness levels
+        if self.stiffness == "constant":
+            self.k_sp_mean = constant_mesh_stiffness(gs, self.sp)
+            self.k_rp_mean = constant_mesh_stiffness(gs, self.rp)
+            self.k_sp_max, self.k_rp_max = self.k_sp_mean, self.k_rp_mean
+        else:
+            self.k_sp_mean = self.tables.mean_mesh_sun_planet()
+            self.k_rp_mean = self.tables.mean_mesh_planet_ring()
+            phi = np.linspace(0, 2 * math.pi / gs.sun_teeth, 2001)
+            self.k_sp_max = float(self.tables.sun_planet_mesh(phi, 0).max())
+            th = np.linspace(0, 2 * math.pi / gs.ring_teeth, 2001)
+            self.k_rp_max = float(self.tables.planet_ring_mesh(th, 0).max())
+        zeta = dl.mesh_damping_ratio if self.damping else 0.0
+        m_s, m_p = i_s / rbs**2, i_p / rbp**2
+        self.c_sp = 2 * zeta * math.sqrt(self.k_sp_mean * m_s * m_p / (m_s + m_p))
+        self.c_rp = 2 * zeta * math.sqrt(self.k_rp_mean * m_p)
+        # shaft damping on each shaft's two-body mode: the end inertia against the rest of the
+        # drive line reflected to that shaft (rigid-body inertia M_q[0, 0] at the carrier)
+        zsh = dl.shaft_damping_ratio if self.damping else 0.0
+        j_total_carrier = self.mass_matrix[0, 0]
+        j_m, j_l = dl.motor_inertia_kg_m2, dl.load_inertia_kg_m2
+        j_rest_motor = (j_total_carrier - j_m * i**2) / i**2
+        j_in = j_m * j_rest_motor / (j_m + j_rest_motor)
+        j_rest_load = j_total_carrier - j_l
+        j_out = j_l * j_rest_load / (j_l + j_rest_load)
+        self.c_in = 2 * zsh * math.sqrt(dl.input_shaft_stiffness_n_m_per_rad * j_in)
+        self.c_out = 2 * zsh * math.sqrt(dl.output_shaft_stiffness_n_m_per_rad * j_out)
+
+    def stiffness_matrix(self, k_sp: float, k_rp: float) -> np.ndarray:
+        """Linearised stiffness matrix in q (all meshes in contact with the given stiffness)."""
+        n_pl = self.params.gear_set.n_planets
+        dl = self.params.drive_line
+        n = 4 + n_pl
+        k = np.zeros((n, n))
+        k[1, 1] = dl.output_shaft_stiffness_n_m_per_rad
+        k[3, 3] = dl.input_shaft_stiffness_n_m_per_rad
+        for j in range(n_pl):  # d_s = u_s - u_j, d_r = u_j
+            k[2, 2] += k_sp
+            k[2, 4 + j] -= k_sp
+            k[4 + j, 2] -= k_sp
+            k[4 + j, 4 + j] += k_sp + k_rp
+        return k
+
+    def quasi_static_linear_system(self, k_sp: float, k_rp: float) -> tuple[np.ndarray, np.ndarray]:
+        """(M_red, K_red) of the quasi-static model linearised with all meshes in contact, in
+        r = [theta_L, e_out, e_m]: with y = [r, c] (c = [u_s, u_n]), M_cr r'' = -K_cr r - K_cc c
+        gives c, and M_rr r'' = -K_rr r - K_rc c becomes M_red r'' = -K_red r with
+        M_red = M_rr - K_rc K_cc^-1 M_cr and K_red = K_rr - K_rc K_cc^-1 K_cr."""
+        n = 4 + self.params.gear_set.n_planets
+        t = np.zeros((n, n))  # q = T y, y = [theta_L, e_out, e_m, u_s, u_n]
+        t[0, 0] = t[1, 1] = 1.0
+        t[2, 3] = 1.0
+        t[3, 2], t[3, 3] = 1.0, -1.0 / self.rbs
+        t[4:, 4:] = np.eye(n - 4)
+        m_y = t.T @ self.mass_matrix @ t
+        k_y = t.T @ self.stiffness_matrix(k_sp, k_rp) @ t
+        r, c = slice(0, 3), slice(3, n)
+        kcc_inv_kcr = np.linalg.solve(k_y[c, c], k_y[c, r])
+        kcc_inv_mcr = np.linalg.solve(k_y[c, c], m_y[c, r])
+        return m_y[r, r] - k_y[r, c] @ kcc_inv_mcr, k_y[r, r] - k_y[r, c] @ kcc_inv_kcr
+
+    def damping_matrix(self) -> np.ndarray:
+        """Linear viscous damping matrix in q (mesh and shaft dampers)."""
+        n_pl = self.params.gear_set.n_planets
+        c = np.zeros((4 + n_pl, 4 + n_pl))
+        c[1, 1] = self.c_out
+        c[3, 3] = self.c_in
+        for j in range(n_pl):
+            c[2, 2] += self.c_sp
+            c[2, 4 + j] -= self.c_sp
+            c[4 + j, 2] -= self.c_sp
+            c[4 + j, 4 + j] += self.c_sp + self.c_rp
+        return c
+
+    def settling_time_s(self, load: str = "speed", decades: float = 3.0) -> float:
+        """Time for the slowest damped mode of the linearised system (mean stiffness) to decay
+        by ``decades`` orders of magnitude: the start-up transient discarded by ``simulate``."""
+        k = self.stiffness_matrix(self.k_sp_mean, self.k_rp_mean)
+        m, c = self.mass_matrix, self.damping_matrix()
+        if load == "speed":
+            k, m, c = k[1:, 1:], m[1:, 1:], c[1:, 1:]
+        n = k.shape[0]
+        a = np.zeros((2 * n, 2 * n))
+        a[:n, n:] = np.eye(n)
+        a[n:, :n] = -np.linalg.solve(m, k)
+        a[n:, n:] = -np.linalg.solve(m, c)
+        lam = np.linalg.eigvals(a)
+        rates = -lam.real[np.abs(lam) > 1e-6 * np.abs(lam).max()]
+        rate = rates[rates > 0].min() if np.any(rates > 0) else 1.0
+        return decades * math.log(10.0) / rate
+
+    def natural_frequencies_hz(self, load: str = "speed", stiffest: bool = True) -> np.ndarray:
+        """Undamped natural frequencies of the linearised system (maximum mesh stiffness by
+        default), ascending; the rigid mode (torque load) is dropped."""
+        k_sp, k_rp = (self.k_sp_max, self.k_rp_max) if stiffest else (self.k_sp_mean, self.k_rp_mean)
+        k = self.stiffness_matrix(k_sp, k_rp)
+        m = self.mass_matrix
+        if self.kind == QUASI_STATIC:
+            m, k = self.quasi_static_linear_system(k_sp, k_rp)
+        if load == "speed":
+            k, m = k[1:, 1:], m[1:, 1:]
+        w2 = np.linalg.eigvals(np.linalg.solve(m, k)).real
+        w2 = np.sort(w2[w2 > 1e-10 * max(w2.max(), 1.0)])  # drops only the rigid mode (w2 ~ 0)
+        return np.sqrt(w2) / (2 * math.pi)
+
+    def max_stable_step_s(self, omega_dt: float | None = None) -> float:
+        """Step for omega_max dt = ``omega_dt`` (the accuracy criterion, package docstring;
+        default ``OMEGA_DT``, ``QS_OMEGA_DT`` for the quasi-static model)."""
+        if omega_dt is None:
+            omega_dt = OMEGA_DT if self.kind == FULL else QS_OMEGA_DT
+        f_max = max(self.natural_frequencies_hz("speed").max(), self.natural_frequencies_hz("torque").max())
+        return omega_dt / (2 * math.pi * f_max)
+
+    # --- frequencies of an operating point ---------------------------------------------------
+    def frequencies_hz(self, sun_speed_rpm: float) -> dict[str, float]:
+        """f_s, f_c, f_mesh = z_r f_c, f_sp = N (f_s - f_c) (PHYSICS.md section 3)."""
+        gs = self.params.gear_set
+        f_s = sun_speed_rpm / 60.0
+        f_c = f_s / gs.ratio
+        return {"f_sun_hz": f_s, "f_carrier_hz": f_c, "f_mesh_hz": gs.ring_teeth * f_c,
+                "f_sp_hz": gs.n_planets * (f_s - f_c)}
+
+    # --- per-case parameter vector and initial state -----------------------------------------
+    def _friction(self, case: GearboxCase) -> tuple[float, float, float, float]:
+        """mu per mesh at the operating point and the windage coefficient / tare torque."""
+        if not self.include_losses:
+            return 0.0, 0.0, 0.0, 0.0
+        gs = self.params.gear_set
+        lp = self.losses
+        speed_rpm = case.sun_speed_rpm if case.friction_speed_rpm is None else case.friction_speed_rpm
+        w_s = abs(speed_rpm) * 2 * math.pi / 60
+        w_c = w_s / gs.ratio
+        eta_oil = float(self.params.lubricant.dynamic_viscosity_pa_s(case.temperature_c))
+        f_n = abs(case.input_torque_nm) / (gs.n_planets * self.rbs)  # per sun-planet mesh
+        w_ps = (w_s - w_c) * gs.sun_teeth / gs.planet_teeth  # planet relative to carrier
+        mu_s = mu_r = 0.0
+        if lp.include_mesh_friction and f_n > 0 and w_s > 0:
+            mu_s = mesh_friction_coefficient(lp, self.sp, f_n, gs.face_width_m, w_s - w_c, w_ps, eta_oil)
+            mu_r = mesh_friction_coefficient(lp, self.rp, f_n, gs.face_width_m, w_ps, w_c, eta_oil)
+        wind = 0.0
+        tare = 0.0
+        if lp.include_windage and w_s != 0:
+            wind = float(windage_torque_nm(lp, gs, abs(w_s), case.temperature_c)) / w_s**2
+        if lp.include_tare:
+            tare = float(tare_torque_nm(lp, gs, abs(w_s), case.temperature_c))
+        return float(mu_s), float(mu_r), wind, tare
+
+    def mesh_tables(self, crack_depth_m: float = 0.0) -> np.ndarray:
+        """The kernel's mesh tables on M = TABLE_NODES_PER_CYCLE nodes per mesh cycle:
+
+        rows 0-2: sun-planet mesh stiffness over one sun revolution relative to the carrier
+        (position in tooth pitches from tooth 0's entry into the mesh, tooth 0 cracked) and the
+        friction arms sum_j (k_j / k) s_j rho_1j and sum_j (k_j / k) s_j rho_2j, with s_j = +1
+        in recess and -1 in approach (the sliding direction in forward rotation);
+        rows 3-5: the same for the planet-ring mesh over one mesh cycle (first M + 1 nodes);
+        row 6: the cracked tooth's share k_0 / k of the sun-planet mesh force (0 while tooth 0
+        is out of mesh).
+        With ``stiffness='constant'`` the stiffness rows are the ISO mean (arms unchanged)."""
+        t, gs = self.tables, self.params.gear_set
+        m = TABLE_NODES_PER_CYCLE
+        zs = gs.sun_teeth
+        tab = np.zeros((7, zs * m + 1))
+        share = np.zeros(zs * m + 1)
+        pos = np.arange(zs * m + 1) / m
+        k_sum = np.zeros_like(pos)
+        a1 = np.zeros_like(pos)
+        a2 = np.zeros_like(pos)
+        sp, rp = self.sp, self.rp
+        for back in range(int(math.ceil(t.contact_ratio_sun_planet)) + 1):
+            tooth = np.floor(pos) - back
+            xi = pos - tooth
+            k_h = t.sun_planet_pair(xi, 0.0)
+            k_c = t.sun_planet_pair(xi, crack_depth_m) if crack_depth_m > 0 else k_h
+            cracked = np.mod(tooth, zs) == 0
+            k_j = np.where(cracked, k_c, k_h)
+            share += np.where(cracked, k_j, 0.0)
+            rho1 = sp.rho1_at(xi)
+            side = np.sign(rho1 - sp.rho1_pitch_m)
+            k_sum += k_j
+            a1 += k_j * side * rho1
+            a2 += k_j * side * sp.rho2(rho1)
+        safe = np.where(k_sum > 0, k_sum, 1.0)
+        tab[0], tab[1], tab[2] = k_sum, a1 / safe, a2 / safe
+        tab[6] = share / safe
+        pos_r = np.arange(m + 1) / m
+        k_sum = np.zeros_like(pos_r)
+        a1 = np.zeros_like(pos_r)
+        a2 = np.zeros_like(pos_r)
+        for back in range(int(math.ceil(t.contact_ratio_planet_ring)) + 1):
+            xi = pos_r + back
+            k_j = t.planet_ring_pair(xi)
+            rho1 = rp.rho1_at(xi)
+            side = np.sign(rho1 - rp.rho1_pitch_m)
+            k_sum += k_j
+            a1 += k_j * side * rho1
+            a2 += k_j * side * rp.rho2(rho1)
+        safe = np.where(k_sum > 0, k_sum, 1.0)
+        tab[3, : m + 1], tab[4, : m + 1], tab[5, : m + 1] = k_sum, a1 / safe, a2 / safe
+        if self.stiffness == "constant":
+            tab[0] = self.k_sp_mean
+            tab[3, : m + 1] = self.k_rp_mean
+        return tab
+
+    def case_vector(self, case: GearboxCase):
+        """The kernels' inputs for one case: (parameter vector, initial q, initial qd, mesh tables,
+        loss info); the actuator sets its own start angle and rate in them."""
+        gs, dl = self.params.gear_set, self.params.drive_line
+        if case.crack_depth_m > self.tables.crack_depths_m[-1]:
+            raise ValueError(
+                f"GearboxCase.crack_depth_m: value {case.crack_depth_m!r} m exceeds the stiffness "
+                f"tables' range (max {self.tables.crack_depths_m[-1]!r} m)")
+        p = np.zeros(K.N_PARAMS)
+        p[K.P_RATIO] = gs.ratio
+        p[K.P_ZS], p[K.P_ZR], p[K.P_ZP] = gs.sun_teeth, gs.ring_teeth, gs.planet_teeth
+        p[K.P_RBS], p[K.P_RBP] = self.rbs, self.rbp
+        p[K.P_M] = TABLE_NODES_PER_CYCLE
+        p[K.P_GAMMA] = self.tables.sun_ring_phase
+        p[K.P_B] = 0.5 * gs.backlash_m if self.backlash else 0.0
+        p[K.P_CS], p[K.P_CR] = self.c_sp, self.c_rp
+        p[K.P_KIN], p[K.P_CIN] = dl.input_shaft_stiffness_n_m_per_rad, self.c_in
+        p[K.P_KOUT], p[K.P_COUT] = dl.output_shaft_stiffness_n_m_per_rad, self.c_out
+        p[K.P_TIN] = case.input_torque_nm
+        p[K.P_TIN_AMP] = case.input_torque_amplitude_nm
+        p[K.P_TIN_W] = 2 * math.pi * case.input_torque_frequency_hz
+        mu_s, mu_r, wind, tare = self._friction(case)
+        p[K.P_MU_S], p[K.P_MU_R] = mu_s, mu_r
+        p[K.P_WIND], p[K.P_TARE], p[K.P_W0] = wind, tare, self.w0
+        p[K.P_INV_RBS], p[K.P_INV_RBP] = 1 / self.rbs, 1 / self.rbp
+        p[K.P_ZR_ZP] = gs.ring_teeth / gs.planet_teeth
+        p[K.P_ZS_2PI], p[K.P_ZR_2PI] = gs.sun_teeth / (2 * math.pi), gs.ring_teeth / (2 * math.pi)
+        p[K.P_INV_ZS], p[K.P_INV_W0] = 1 / gs.sun_teeth, 1 / self.w0
+        p[K.P_EDGES_S:K.P_EDGES_S + 4] = _jump_cell_edges(self.tables.contact_ratio_sun_planet)
+        p[K.P_EDGES_R:K.P_EDGES_R + 4] = _jump_cell_edges(self.tables.contact_ratio_planet_ring)
+        p[K.P_PERIOD] = 2 * math.pi * gs.sun_teeth / gs.ring_teeth
+        p[K.P_QS_GS], p[K.P_QS_GP] = self.qs_sun_load, self.qs_planet_load
+        t_load = case.load_torque_nm if case.load_torque_nm is not None else gs.ratio * case.input_torque_nm
+        p[K.P_TLOAD] = t_load if case.load == "torque" else 0.0
+        tab = self.mesh_tables(case.crack_depth_m)
+
+        # static equilibrium start (mean stiffness, lossless), rigid rotation at the set speed
+        n = 4 + gs.n_planets
+        q0 = np.zeros(n)
+        qd0 = np.zeros(n)
+        w_c = case.sun_speed_rpm * 2 * math.pi / 60 / gs.ratio
+        eta, t_teeth = self._static_efficiency(case, wind, tare)
+        f_s = t_teeth / (gs.n_planets * self.rbs)
+        b = p[K.P_B] * np.sign(f_s)
+        u_n = f_s / self.k_rp_mean + b
+        q0[4:] = u_n
+        q0[2] = u_n + f_s / self.k_sp_mean + b
+        q0[3] = case.input_torque_nm / dl.input_shaft_stiffness_n_m_per_rad
+        q0[1] = gs.ratio * eta * case.input_torque_nm / dl.output_shaft_stiffness_n_m_per_rad
+        q0[0] = (case.initial_carrier_angle_rad - q0[1]) % p[K.P_PERIOD]
+        qd0[0] = w_c
+        if self.kind == QUASI_STATIC:
+            q0 = np.array([q0[0], q0[1], q0[3] + q0[2] / self.rbs])
+            qd0 = qd0[:3].copy()
+        info = {"mu_sun_planet": mu_s, "mu_planet_ring": mu_r, "windage_coefficient": wind, "tare_torque_nm": tare}
+        return p, q0, qd0, tab, info
+
+    def _static_efficiency(self, case: GearboxCase, wind: float, tare: float) -> tuple[float, float]:
+        """(efficiency, torque reaching the teeth) of the quasi-static loss model, used to start
+        near the lossy steady state; 1 and the input torque when losses are off or the point is
+        outside the quasi-static model's range (standstill, reversed power)."""
+        w_s = case.sun_speed_rpm * 2 * math.pi / 60
+        if not self.include_losses or case.input_torque_nm <= 0 or case.sun_speed_rpm <= 0:
+            return 1.0, case.input_torque_nm
+        try:
+            eta = stage_efficiency(self.params, case.input_torque_nm, case.sun_speed_rpm,
+                                   case.temperature_c, self.losses).efficiency
+        except ValueError:
+            return 1.0, case.input_torque_nm
+        return eta, case.input_torque_nm - wind * w_s * abs(w_s) - tare
+
+    def minv_for(self, case: GearboxCase) -> np.ndarray:
+        """Inverse mass matrix of the model's coordinates for the case's load type."""
+        if self.kind == QUASI_STATIC:
+            return self.qs_minv_speed if case.load == "speed" else self.qs_minv_torque
+        return self.minv_speed if case.load == "speed" else self.minv_torque
+
+    @property
+    def in_band_omega_dt(self) -> float:
+        """Bound on 2 pi (f_out / 2) dt: 0.5 where free modes lie in the output band (full
+        model: RK4 frequency error (omega dt)^4 / 120 = 5e-4), 1.6 where the band holds forced
+        response only above the top retained mode (quasi-static model: RK4's quadrature error
+        (omega dt)^4 / 2880 = 2e-3 at f_out / 2, 1.4e-4 at f_out / 4, the recorded band's edge
+        at the sensors' 2x internal rate)."""
+        return 0.5 if self.kind == FULL else 1.6
+
+    @property
+    def decimation(self) -> int:
+        """Blocks per output sample (``DECIMATION``, ``QS_DECIMATION``)."""
+        return DECIMATION if self.kind == FULL else QS_DECIMATION
+
+    def time_grid(self, duration_s: float, sample_rate_hz: float, settle_s: float,
+                  step_s: float | None = None):
+        """Solver step and output layout: ``steps_per_block`` steps are averaged into one block
+        sample at ``decimation`` x the output rate (trapezoidal), and the blocks are decimated
+        by ``decimation`` to the output rate (zero-phase FIR, droop equalised); the decimation
+        factor is fixed per model so that the output filter does not depend on the step.
+
+        The step obeys omega_max dt <= OMEGA_DT (QS_OMEGA_DT) and, for accuracy inside the output band,
+        2 pi (f_out / 2) dt <= ``in_band_omega_dt``, and is shortened to fit an integer number of
+        steps per block."""
+        if not (duration_s > 0 and math.isfinite(duration_s)):
+            raise ValueError(f"duration_s: value {duration_s!r} must be > 0")
+        if not (sample_rate_hz > 0 and math.isfinite(sample_rate_hz)):
+            raise ValueError(f"sample_rate_hz: value {sample_rate_hz!r} must be > 0")
+        if settle_s < 0:
+            raise ValueError(f"settle_s: value {settle_s!r} must be >= 0")
+        decimation = self.decimation
+        dt, steps_per_block = self.step_layout(sample_rate_hz, decimation, step_s)
+        n_out = int(round(duration_s * sample_rate_hz))
+        n_settle = int(math.ceil(settle_s * sample_rate_hz))
+        return dt, steps_per_block, decimation, (n_out + n_settle) * decimation, n_settle
+
+    def step_layout(self, sample_rate_hz: float, decimation: int, step_s: float | None = None) -> tuple[float, int]:
+        """(solver step, steps per block) for blocks at ``decimation`` x ``sample_rate_hz``: the
+        largest step within ``step_s`` (default: omega_max dt <= OMEGA_DT / QS_OMEGA_DT and
+        2 pi (f_out / 2) dt <= ``in_band_omega_dt``) that fits an integer number of steps per block."""
+        if step_s is None:
+            step_s = min(self.max_stable_step_s(), self.in_band_omega_dt / (math.pi * sample_rate_hz))
+        elif not (step_s > 0 and math.isfinite(step_s)):
+            raise ValueError(f"step_s: value {step_s!r} must be > 0")
+        steps_per_block = max(1, int(math.ceil(1.0 / (decimation * sample_rate_hz * step_s) - 1e-9)))
+        return 1.0 / (sample_rate_hz * decimation * steps_per_block), steps_per_block
+
+    def _result(self, case, decimated, sample_rate_hz, n_settle, dt, info) -> GearboxResult:
+        names = CHANNELS + planet_channels(self.params.gear_set.n_planets)
+        data = decimated[:, n_settle:]  # (channel, sample)
+        t = np.arange(data.shape[1]) / sample_rate_hz
+        freqs = self.frequencies_hz(case.sun_speed_rpm)
+        sig = {name: np.ascontiguousarray(data[k]) for k, name in enumerate(names)}
+        return GearboxResult(t, sig, sample_rate_hz, case, self.params, dt, freqs["f_mesh_hz"],
+                             freqs["f_sp_hz"], info["mu_sun_planet"], info["mu_planet_ring"], info)
+
+    def default_settle_s(self, case: GearboxCase) -> float:
+        """Start-up transient to discard: 3 decades of the slowest mode, within [0.02, 1] s."""
+        return min(max(self.settling_time_s(case.load), 0.02), 1.0)
+
+    def simulate(self, case: GearboxCase, duration_s: float, sample_rate_hz: float,
+                 settle_s: float | None = None, step_s: float | None = None) -> GearboxResult:
+        """Simulate ``settle_s`` (discarded start-up transient; default ``default_settle_s``)
+        plus ``duration_s`` seconds and return the signals at ``sample_rate_hz``. ``step_s``
+        overrides the automatic step (it is still shortened to fit the output grid)."""
+        if settle_s is None:
+            settle_s = self.default_settle_s(case)
+        dt, spb, decimation, n_blocks, n_settle = self.time_grid(duration_s, sample_rate_hz, settle_s, step_s)
+        p, q0, qd0, tab, info = self.case_vector(case)
+        n_aux = n_channels(self.params.gear_set.n_planets)
+        out = np.empty((n_blocks, n_aux))  # every block is written
+        psi = np.asarray(self.params.gear_set.planet_angles_rad)
+        K.INTEGRATORS[self.kind](q0, qd0, start_time_s(n_settle, sample_rate_hz, decimation), dt, n_blocks, spb, p,
+                                psi, self.minv_for(case), tab, out)
+        if not np.all(np.isfinite(out)):
+            raise FloatingPointError(f"gearbox simulation diverged for {case} (step {dt:.3g} s)")
+        return self._result(case, decimate_samples(out, decimation, steps_per_block=spb), sample_rate_hz,
+                            n_settle, dt, info)
+
+
+    def integrate_states(self, case: GearboxCase, n_steps: int, step_s: float):
+        """State at every step (no averaging, no settle): (time_s, q, qd) in the deviation
+        coordinates of the package docstring. For validation and benchmarks."""
+        p, q0, qd0, tab, _ = self.case_vector(case)
+        psi = np.asarray(self.params.gear_set.planet_angles_rad)
+        n_aux = n_channels(self.params.gear_set.n_planets)
+        q, qd = K.integrate_states(self.kind, q0, qd0, step_s, n_steps, p, psi, self.minv_for(case), tab, n_aux)
+        return np.arange(n_steps + 1) * step_s, q, qd
+
+    def first_order_rhs(self, case: GearboxCase):
+        """(f, y0): f(t, y) with y = [q, qd], the compiled right-hand side for ODE solvers
+        (full model)."""
+        if self.kind != FULL:
+            raise ValueError("first_order_rhs: the quasi-static model has algebraic coordinates; use fidelity='full'")
+        p, q0, qd0, tab, _ = self.case_vector(case)
+        psi = np.asarray(self.params.gear_set.planet_angles_rad)
+        n_aux = n_channels(self.params.gear_set.n_planets)
+        minv = self.minv_for(case)
+
+        def f(t, y):
+            return K.rhs_first_order(t, y, p, psi, minv, tab, n_aux)
+
+        return f, np.concatenate([q0, qd0])
+
+    def energy_j(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Kinetic + strain energy of states (rows), with the mean (constant) mesh stiffness:
+        1/2 qd^T M qd + 1/2 q^T K q (exact for stiffness='constant', no backlash)."""
+        k = self.stiffness_matrix(self.k_sp_mean, self.k_rp_mean)
+        kin = 0.5 * np.einsum("ti,ij,tj->t", qd, self.mass_matrix, qd)
+        pot = 0.5 * np.einsum("ti,ij,tj->t", q, k, q)
+        return kin + pot
+
+
+def start_time_s(n_settle: int, sample_rate_hz: float, decimation: int) -> float:
+    """Time of the first step such that output sample k, the decimated average of the block
+    that starts at (n_settle + k) / f_out on the step grid, is centred on k / f_out: the
+    settle time and half a block before zero."""
+    return -(n_settle + 0.5 / decimation) / sample_rate_hz
+
+
+def simulate_gearbox(params: GearboxParameters, case: GearboxCase, duration_s: float,
+                     sample_rate_hz: float, **options) -> GearboxResult:
+    """Simulate one operating point (see ``GearboxModel`` for the options)."""
+    sim_keys = {"settle_s", "step_s"}
+    sim = {k: options.pop(k) for k in list(options) if k in sim_keys}
+    return GearboxModel(params, **options).simulate(case, duration_s, sample_rate_hz, **sim)
+
+
+def simulate_gearbox_batch(model: GearboxModel, cases: Sequence[GearboxCase], duration_s: float,
+                           sample_rate_hz: float, settle_s: float | None = None, step_s: float | None = None,
+                           parallel: bool = True) -> list[GearboxResult]:
+    """Many independent cases of one model (same duration and rate), on all cores with
+    ``parallel``; each case's arithmetic is identical to a serial run (bit-identical)."""
+    if not cases:
+        return []
+    loads = {c.load for c in cases}
+    if len(loads) != 1:
+        raise ValueError("cases: a batch must use one load type ('speed' or 'torque')")
+    if settle_s is None:
+        settle_s = max(model.default_settle_s(c) for c in cases)
+    dt, spb, decimation, n_blocks, n_settle = model.time_grid(duration_s, sample_rate_hz, settle_s, step_s)
+    vecs = [model.case_vector(c) for c in cases]
+    ps = np.stack([v[0] for v in vecs])
+    q0s = np.stack([v[1] for v in vecs])
+    qd0s = np.stack([v[2] for v in vecs])
+    tabs = np.stack([v[3] for v in vecs])
+    n_aux = n_channels(model.params.gear_set.n_planets)
+    n_samples = (n_blocks + decimation - 1) // decimation
+    outs = np.zeros((len(cases), n_aux, n_samples))
+    psi = np.asarray(model.params.gear_set.planet_angles_rad)
+    minv = model.minv_for(cases[0])
+    t0 = start_time_s(n_settle, sample_rate_hz, decimation)
+    if parallel:
+        K.integrate_batch(model.kind, q0s, qd0s, t0, dt, n_blocks, spb, ps, psi, minv, tabs,
+                         block_decimation_filter(decimation, spb), decimation, outs)
+    else:
+        for i in range(len(cases)):
+            blocks = np.zeros((n_blocks, n_aux))
+            K.INTEGRATORS[model.kind](q0s[i], qd0s[i], t0, dt, n_blocks, spb, ps[i], psi, minv, tabs[i], blocks)
+            outs[i] = decimate_samples(blocks, decimation, steps_per_block=spb)
+    return [model._result(c, outs[i], sample_rate_hz, n_settle, dt, vecs[i][4]) for i, c in enumerate(cases)]
+
+
+
