@@ -44,6 +44,7 @@ from simulator.gearbox import FULL, QUASI_STATIC
 from simulator.gearbox import kernels as K
 from simulator.missions import FlapLinkage, MissionProfile
 from simulator.params import GearboxParameters, preset
+from simulator.stiffness import ligament_depth_m
 from simulator.validation import Validated, field_spec
 
 __all__ = [
@@ -366,7 +367,7 @@ class EmaResult:
     info: dict
 
     def to_frame(self):
-        import pandas as pd
+        import pandas as pd  # heavy, only for a DataFrame: not imported with the simulator
 
         return pd.DataFrame({"time_s": self.time_s, **self.signals})
 
@@ -502,6 +503,6 @@ def simulate_ema(actuator: ActuatorParameters, mission: MissionProfile, t_start_
     for j in range(n_pl):
         sig[f"truth_sun_planet_stiffness_n_per_m_{j + 1}"] = sig.pop(f"sun_planet_stiffness_n_per_m_{j + 1}")
     time = t_start_s + np.arange(data.shape[1]) / sample_rate_hz
-    info = {**info, "critical_depth_m": model.tables.critical_crack_depth_m}
+    info = {**info, "critical_depth_m": ligament_depth_m(model.params)}
     return EmaResult(time, sig, sample_rate_hz, actuator, mission.name, t_start_s, crack_depth_m, temperature_c,
                      dt, info)

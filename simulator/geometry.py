@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.optimize import brentq
 
 if TYPE_CHECKING:  # pragma: no cover
     from simulator.params import GearSet
@@ -131,8 +132,6 @@ def profile_angle_at_centreline_distance(gear: GearGeometry, x_m: float) -> floa
     The left side is increasing for a > -theta_b (its minimum, r_b cos theta_b, is the base
     circle), so the bracket [-theta_b, pi/2] holds exactly one root for reachable ``x``.
     """
-    from scipy.optimize import brentq
-
     if gear.internal:
         raise ValueError("profile_angle_at_centreline_distance: defined for external gears only")
     tb = gear.half_base_angle_rad

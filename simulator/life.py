@@ -29,7 +29,7 @@ Chain per engagement of the cracked tooth (one load cycle, R ~ 0; sheet section 
    grows by da/dN in that engagement (one engagement = one cycle, so the "block" is a single
    cycle: no Euler step over a large block), compiled with numba.
 6. Failure: the first of (a) the depth reaches ``critical_depth_m`` (default: the stiffness
-   model's ligament depth, ``GearboxModel.tables.critical_crack_depth_m``; cycles interpolated
+   model's ligament depth, ``stiffness.ligament_depth_m``; cycles interpolated
    inside the failing engagement) and (b) K_max = dK/(1 - R) >= K_c in an engagement (the
    K_c depth at that engagement's stress; the peak-stress engagement of a flight reaches it
    first).
@@ -86,10 +86,15 @@ from typing import Any, Callable
 import numba
 import numpy as np
 from scipy.interpolate import PchipInterpolator
-from scipy.signal import lfilter
+from scipy.signal import bilinear, lfilter
 
 from simulator import crack
 from simulator.crack import CrackGrowthMaterial
+from simulator.gearbox import GearboxCase, GearboxModel
+from simulator.geometry import sun_planet_mesh
+from simulator.missions import MISSIONS, TURBULENCE_LEVELS, engagement_loads, mission
+from simulator.params import PRESETS, preset
+from simulator.stiffness import ligament_depth_m
 from simulator.validation import Validated, field_spec
 
 __all__ = [
@@ -219,9 +224,6 @@ class LifeScenario(Validated):
     seed: int = field(default=0, metadata=field_spec(0, None, "-", "seed of the SeedSequence", integer=True))
 
     def check_rules(self) -> None:
-        from simulator.missions import MISSIONS
-        from simulator.params import PRESETS
-
         where = "LifeScenario"
         if self.preset not in PRESETS:
             _fail(f"{where}.preset", self.preset, f"must be one of {sorted(PRESETS)}")
@@ -234,8 +236,6 @@ class LifeScenario(Validated):
         if self.mission not in MISSIONS:
             _fail(f"{where}.mission", self.mission, f"must be one of {sorted(MISSIONS)}")
         levels, probs = self.turbulence_levels, self.turbulence_probabilities
-        from simulator.missions import TURBULENCE_LEVELS
-
         if not isinstance(levels, tuple) or not levels or any(lv not in TURBULENCE_LEVELS for lv in levels):
             _fail(f"{where}.turbulence_levels", levels, f"must be a non-empty tuple of {list(TURBULENCE_LEVELS)}")
         if (not isinstance(probs, tuple) or len(probs) != len(levels)
@@ -272,10 +272,8 @@ class LifeScenario(Validated):
 
 
 @functools.lru_cache(maxsize=4)
-def _gearbox_model(preset_name: str):
-    from simulator.gearbox import GearboxModel
-    from simulator.params import preset
-
+def _gearbox_model(preset_name: str) -> GearboxModel:
+    """The preset's gearbox model of the K_dyn runs (built once per preset)."""
     return GearboxModel(preset(preset_name))
 
 
@@ -332,11 +330,9 @@ def dynamic_load_table(preset_name: str = "ema", depth_fractions: tuple[float, .
     At 490 rpm a relative sun revolution takes 0.16 s, so 0.3 s holds every planet's
     engagement with the cracked tooth at least once.
     """
-    from simulator.gearbox import GearboxCase
-
     model = _gearbox_model(preset_name)
     gs = model.params.gear_set
-    lig = float(model.tables.critical_crack_depth_m)
+    lig = ligament_depth_m(model.params)
     depths = np.array([f * lig for f in depth_fractions])
     torques = np.array(sun_torques_nm, dtype=float)
     factors = np.zeros((len(depths), len(torques)))
@@ -382,9 +378,6 @@ class RootStressModel:
 @functools.lru_cache(maxsize=4)
 def root_stress_model(preset_name: str = "ema") -> RootStressModel:
     """ISO 6336-3 method B factors of the preset's sun (``crack.iso6336_root_factors``)."""
-    from simulator.geometry import sun_planet_mesh
-    from simulator.params import preset
-
     gs = preset(preset_name).gear_set
     mesh = sun_planet_mesh(gs)
     r = gs.pitch_radius_m("sun")
@@ -430,8 +423,6 @@ class _SegmentGust:
     """
 
     def __init__(self, profile, k: int):
-        from scipy.signal import bilinear
-
         seg = profile.segments[k]
         gust = profile.segment_gust(k)
         self.start_s = seg.start_s
@@ -464,8 +455,6 @@ class _MissionSpectra:
     """Draws flight spectra of a scenario (missions.engagement_loads, sheet sections 0 and 6)."""
 
     def __init__(self, scenario: LifeScenario, stress: RootStressModel):
-        from simulator.missions import mission
-
         self.sc = scenario
         self.stress = stress
         base = mission(scenario.mission)
@@ -480,8 +469,6 @@ class _MissionSpectra:
         the gusts of ``MissionProfile.hinge_moment_nm`` (H_aero = f q S c [C_h (1 + 2 u_g/V)
         + C_halpha w_g/V], V true airspeed), identical to ``engagement_loads(profile,
         rng=rng)`` for the same Generator state (checked in tests/test_life.py)."""
-        from simulator.missions import engagement_loads
-
         st = self.stress
         prof = self.profiles[level]
         loads = engagement_loads(prof, st.ratio, st.n_planets, phase=phase)
@@ -555,7 +542,7 @@ def scenario_dynamic_load(scenario: LifeScenario) -> DynamicLoadTable:
         _fail("scenario", scenario, "must be a LifeScenario")
     sc = scenario
     if sc.constant_stress_range_pa is not None or sc.dynamic_load_factor is not None:
-        ligament = float(_gearbox_model(sc.preset).tables.critical_crack_depth_m)
+        ligament = ligament_depth_m(preset(sc.preset))
         return _constant_table(1.0 if sc.constant_stress_range_pa is not None else sc.dynamic_load_factor, ligament)
     return dynamic_load_table(sc.preset, sc.dynamic_depth_fractions, sc.dynamic_sun_torques_nm,
                               sc.dynamic_sun_speed_rpm, sc.dynamic_duration_s, sc.dynamic_sample_rate_hz)
@@ -740,7 +727,7 @@ class LifeResult:
         return 1.0 - float(self.growing_engagements.sum()) / total if total else 1.0
 
     def to_frame(self):
-        import pandas as pd
+        import pandas as pd  # heavy, only for a DataFrame: not imported with the simulator
 
         return pd.DataFrame({"flight_index": self.flight_index, "cycles": self.cycles,
                              "flight_hours": self.flight_hours, "depth_m": self.depth_m,
@@ -807,7 +794,7 @@ def simulate_life(scenario: LifeScenario,
 
     stress = root_stress_model(sc.preset)
     width = stress.section_width_m
-    ligament = float(_gearbox_model(sc.preset).tables.critical_crack_depth_m)
+    ligament = ligament_depth_m(preset(sc.preset))
     a_fail = sc.critical_depth_m if sc.critical_depth_m is not None else ligament
     a_fail = min(a_fail, width * (1.0 - 1e-6))
     if not a_i < a_fail:
@@ -915,8 +902,6 @@ def crack_grow_summary(law: str, initial_depth_m: float, final_depth_m: float, s
     given; ``crack.cycles_to_grow`` integrates. ``cycles`` is None if the crack arrests
     (reason "arrested"); "unstable" means K_max reached K_c at ``a_final_m`` first.
     """
-    from simulator.params import PRESETS
-
     if law not in _LAW_CODE:
         _fail("law", law, f"must be one of {sorted(_LAW_CODE)}")
     if preset not in PRESETS:

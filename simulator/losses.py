@@ -47,6 +47,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import brentq
+from scipy.special import gamma, pbdv
 
 from simulator.geometry import MeshGeometry, planet_ring_mesh, sun_planet_mesh
 from simulator.params import GearboxParameters, GearSet, Lubricant, Material
@@ -278,8 +280,6 @@ def greenwood_tripp_function(n: float, lam):
     rises again above lambda ~2 (0.092 at 3 against the exact 1.7e-4). Accurate to a few 1e-9
     relative for n <= 5/2 and -5 <= lambda <= 12 (checked against quadrature in the tests);
     0 above lambda = 37, where it is below 1e-297."""
-    from scipy.special import gamma, pbdv
-
     x = np.asarray(lam, dtype=float)
     if not (n >= 0 and math.isfinite(n)):
         raise ValueError(f"n: value {n!r} must be finite and >= 0")
@@ -457,8 +457,6 @@ def mixed_lubrication_contact(losses: LossParameters, load_per_width_n_per_m: fl
     Per unit face width; ``load_per_width_n_per_m`` > 0 and ``mean_velocity_m_s`` > 0 (a film
     needs entrainment; at standstill use another model). ``surface_velocities_m_s`` (the two
     flank velocities) only enter the flash temperature; by default both are the mean velocity."""
-    from scipy.optimize import brentq
-
     w = float(_require("load_per_width_n_per_m", load_per_width_n_per_m, "> 0", lambda a: a > 0))
     e = e_reduced_pa
     alpha = pressure_viscosity_m2_per_n

@@ -54,6 +54,7 @@ import numpy as np
 from simulator.geometry import (
     GearGeometry,
     MeshGeometry,
+    gear_geometry,
     planet_ring_mesh,
     profile_angle_at_centreline_distance,
     sun_planet_mesh,
@@ -72,7 +73,7 @@ __all__ = [
     "iso6336_mesh_stiffness",
     "constant_mesh_stiffness",
     "fourier_mesh_stiffness",
-    "critical_crack_depth_m",
+    "ligament_depth_m",
     "StiffnessTables",
     "build_stiffness_tables",
     "sun_ring_phase",
@@ -174,9 +175,12 @@ class ToothBeam:
         return [float(v) for v in u]
 
 
-def critical_crack_depth_m(beam: ToothBeam, crack_angle_rad: float) -> float:
-    """Depth at which the root ligament vanishes: q0 sin(alpha_c) = 2 h_c (PHYSICS.md section 5)."""
-    return 2.0 * beam.root_half_thickness_m / math.sin(crack_angle_rad)
+def ligament_depth_m(params: "GearboxParameters") -> float:
+    """Crack depth at which the cracked sun tooth's root ligament vanishes,
+    q0 sin(alpha_c) = 2 h_c (PHYSICS.md section 5): the tooth beam only, no stiffness tables."""
+    gs = params.gear_set
+    sun_beam = ToothBeam.of(gear_geometry(gs, "sun"), gs.sun_bore_radius_m)
+    return 2.0 * sun_beam.root_half_thickness_m / math.sin(math.radians(params.crack_angle_deg))
 
 
 def _gauss(order: int):
@@ -544,8 +548,7 @@ def build_stiffness_tables(
     0 and 49 depths up to the critical depth."""
     gs = params.gear_set
     sp, rp = sun_planet_mesh(gs), planet_ring_mesh(gs)
-    sun_beam = ToothBeam.of(sp.gear1, gs.sun_bore_radius_m)
-    q_crit = critical_crack_depth_m(sun_beam, math.radians(params.crack_angle_deg))
+    q_crit = ligament_depth_m(params)
     if crack_depths_m is None:
         crack_depths_m = np.linspace(0.0, q_crit, 50) if method == "potential_energy" else [0.0]
     depths = np.asarray(crack_depths_m, dtype=float)

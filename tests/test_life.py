@@ -24,7 +24,6 @@ from simulator.crack import CrackGrowthMaterial
 from simulator.life import (
     LifeScenario,
     _geometry_factor,
-    _gearbox_model,
     _MissionSpectra,
     crack_grow_summary,
     draw_flight_spectra,
@@ -34,7 +33,10 @@ from simulator.life import (
     scenario_dynamic_load,
     simulate_life,
 )
+from simulator.gearbox import GearboxCase, GearboxModel
 from simulator.missions import engagement_loads
+from simulator.params import preset
+from simulator.stiffness import ligament_depth_m
 
 EMA = CrackGrowthMaterial.ema()
 A_CHECK_FH = 750.0  # EMA-PARAMETERS.md section 6
@@ -54,7 +56,12 @@ def width_m():
 
 @pytest.fixture(scope="module")
 def ligament_m():
-    return float(_gearbox_model("ema").tables.critical_crack_depth_m)
+    return ligament_depth_m(preset("ema"))
+
+
+@pytest.fixture(scope="module")
+def ema_model():
+    return GearboxModel(preset("ema"))
 
 
 def tada(x):
@@ -253,7 +260,7 @@ def test_calibrated_ema_life_spans_an_a_check():
         assert 0.5 < r.below_threshold_fraction < 1.0  # most of the spectrum does not grow the crack
 
 
-def test_dynamic_load_factor_against_quasi_static_share():
+def test_dynamic_load_factor_against_quasi_static_share(ema_model):
     """K_dyn from the gearbox runs against the quasi-static share computed here from the
     stiffness tables: planet n carries F_n = (T / r_b) k_n / sum k_m with k_n the series
     stiffness of its sun-planet and planet-ring meshes (torsional model, common sun), and the
@@ -271,8 +278,7 @@ def test_dynamic_load_factor_against_quasi_static_share():
     assert np.all(np.diff(k, axis=0) < 0.0)  # falls with depth at both torques
     assert np.all(k[:, -1] >= k[:, 0])  # relatively smaller losses at the higher torque
 
-    model = _gearbox_model("ema")
-    t, gs = model.tables, model.params.gear_set
+    t, gs = ema_model.tables, ema_model.params.gear_set
     phi = np.linspace(0.0, 2.0 * math.pi, 100001)  # sun relative to carrier
     theta_c = phi / (gs.ratio - 1.0)
     for d, k_dyn in zip(table.depths_m, k[:, -1]):
@@ -289,19 +295,16 @@ def test_dynamic_load_factor_against_quasi_static_share():
         assert k_dyn == pytest.approx(k_static, abs=0.05)
 
 
-def test_snapshots_at_life_fractions():
+def test_snapshots_at_life_fractions(ema_model):
     """20 snapshots with a cheap dynamic run each (0.1 s at the snapshot depth); the snapshot
     draws do not change the life."""
-    model = _gearbox_model("ema")
-    from simulator.gearbox import GearboxCase
-
     calls = []
 
     def snap(depth_m, flight_index, rng):
         assert isinstance(rng, np.random.Generator)
         rng.random(100)  # consuming draws must not perturb the life
         calls.append((depth_m, flight_index))
-        res = model.simulate(GearboxCase(490.0, 1.5, crack_depth_m=depth_m), 0.1, 8000.0)
+        res = ema_model.simulate(GearboxCase(490.0, 1.5, crack_depth_m=depth_m), 0.1, 8000.0)
         return float(res.signals["output_torque_nm"].mean())
 
     sc = LifeScenario(seed=2)

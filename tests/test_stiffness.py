@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
+from simulator.gearbox import GearboxModel
 from simulator.geometry import gear_geometry, planet_ring_mesh, sun_planet_mesh
 from simulator.params import preset
 from simulator.stiffness import (
@@ -16,6 +17,7 @@ from simulator.stiffness import (
     iso6336_mesh_stiffness,
     iso6336_single_pair_stiffness,
     kuang_yang_pair_stiffness,
+    ligament_depth_m,
     pair_stiffness,
     tooth_compliance,
 )
@@ -123,6 +125,15 @@ def test_cracked_pair_decreases_monotonically_to_zero_at_the_critical_depth(name
     # sanity (PHYSICS.md): a crack through half the root thickness cuts tens of percent
     half = t.mean_pair(0.5 * t.critical_crack_depth_m) / means[0]
     assert 0.5 < half < 0.9
+
+
+@pytest.mark.parametrize("name", ["thesis", "ema"])
+def test_ligament_depth_is_the_gearbox_tables_critical_depth(name):
+    """The cheap beam-only ligament depth equals the stiffness tables' critical depth bit for bit."""
+    p = preset(name)
+    assert ligament_depth_m(p) == GearboxModel(p).tables.critical_crack_depth_m
+    p60 = p.replace(crack_angle_deg=60.0)
+    assert ligament_depth_m(p60) == build_stiffness_tables(p60, crack_depths_m=[0.0]).critical_crack_depth_m
 
 
 def test_critical_depth_from_the_ligament():

@@ -191,7 +191,7 @@ class GearboxResult:
         return float(p_out / p_in)
 
     def to_frame(self):
-        import pandas as pd
+        import pandas as pd  # heavy, only for a DataFrame: not imported with the simulator
 
         return pd.DataFrame({"time_s": self.time_s, **self.signals})
 
