@@ -25,21 +25,13 @@ from simulator import gearbox as G
 from simulator.ema import DEFAULT_FIDELITY, ActuatorParameters, actuator_gearbox_model, ema_actuator, simulate_ema
 from simulator.missions import mission as load_mission_by_name
 from simulator.sensors import Measurement, SensorSuite, draw_units, ema_sensors, measure_all
+from simulator.version import package_version
 
-__all__ = ["Scenario", "Recording", "simulate", "gear_train_of", "package_version"]
+__all__ = ["Scenario", "Recording", "simulate", "gear_train_of"]
 
 #: Default ratio of the simulation's output rate to the dataset rate (the sensors' internal
 #: rate): the anti-alias filters, resolver loop and ADC sampling run at this multiple.
 OVERSAMPLING = 2
-
-
-def package_version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("ema-phm")
-    except Exception:  # pragma: no cover - not installed
-        return "0+unknown"
 
 
 @dataclass(frozen=True)
@@ -105,7 +97,7 @@ class Recording:
     def to_frame(self):
         """pandas DataFrame: ``time_s``, each sensor channel in physical units (name_unit),
         then the truth channels (``truth_...``)."""
-        import pandas as pd
+        import pandas as pd  # heavy, only for a DataFrame: not imported with the simulator
 
         cols = {"time_s": self.time_s}
         for name, m in self.measurements.items():

@@ -85,3 +85,25 @@ def test_cli_simulate_ema(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "phm.cli", "simulate", "ema", "--mission", "moon", "--duration",
                           "0.1", "--output", str(tmp_path / "x.csv")], capture_output=True, text=True)
     assert bad.returncode == 2 and "--mission: value 'moon' must be one of" in bad.stderr
+
+
+def test_package_exports_the_public_api():
+    import simulator
+    from simulator import PRESETS, LifeScenario, Recording, Scenario, __version__, preset, simulate, simulate_life
+    from simulator import api, life, params
+    from simulator.version import package_version
+
+    assert (Scenario, simulate, Recording) == (api.Scenario, api.simulate, api.Recording)
+    assert (LifeScenario, simulate_life) == (life.LifeScenario, life.simulate_life)
+    assert (preset, PRESETS) == (params.preset, params.PRESETS)
+    assert __version__ == package_version() == simulator.__version__
+    assert set(simulator.__all__) <= set(dir(simulator))
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        simulator.nothing  # noqa: B018
+
+
+def test_version_module_imports_neither_numpy_nor_numba():
+    """``phm --version`` reads simulator.version: it must not pull in the simulator."""
+    code = "import sys, simulator.version; print(sorted(m for m in ('numpy', 'numba', 'scipy') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
