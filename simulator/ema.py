@@ -24,7 +24,7 @@ side as a carrier torque F lead / (2 pi) / eta_s while it opposes the motion and
 F lead eta_s' / (2 pi) while it aids it (back-driven screw), blended smoothly through zero
 speed. Positive carrier rotation extends the flap.
 
-Integration: the gearbox kernel's RK4 step (``simulator.gearbox``; quasi-static sun and planet
+Integration: the gearbox kernel's RK4 step (``simulator.gearbox.kernels``; quasi-static sun and planet
 deviations by default, ``actuator_gearbox_model``) with the electrical states
 advanced alongside by RK4 at the same step (rotor speed frozen over the step: the step is
 ~1e-3 of the electrical time constant). Outputs are trapezoidal block averages decimated to
@@ -41,8 +41,11 @@ import numpy as np
 
 from simulator import gearbox as G
 from simulator.gearbox import FULL, QUASI_STATIC
+from simulator.gearbox import kernels as K
 from simulator.missions import FlapLinkage, MissionProfile
-from simulator.params import GearboxParameters, _spec, _Validated, preset
+from simulator.params import GearboxParameters, preset
+from simulator.stiffness import ligament_depth_m
+from simulator.validation import Validated, field_spec
 
 __all__ = [
     "MotorParameters",
@@ -59,15 +62,17 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class MotorParameters(_Validated):
+class MotorParameters(Validated):
     """Surface-magnet PMSM, 270 V winding (sheet section 1, WITTENSTEIN premo 2D)."""
 
-    pole_pairs: int = field(default=4, metadata={**_spec(1, 50, "-", "pole pairs"), "integer": True})
-    phase_resistance_ohm: float = field(default=1.86, metadata=_spec(0.0, 100.0, "ohm", "R_ph at 20 C", lo_open=True))
-    inductance_h: float = field(default=3.7e-3, metadata=_spec(0.0, 1.0, "H", "L_d = L_q", lo_open=True))
-    flux_linkage_wb: float = field(default=61.3e-3, metadata=_spec(0.0, 10.0, "Wb", "PM flux linkage psi_m", lo_open=True))
+    pole_pairs: int = field(default=4, metadata=field_spec(1, 50, "-", "pole pairs", integer=True))
+    phase_resistance_ohm: float = field(
+        default=1.86, metadata=field_spec(0.0, 100.0, "ohm", "R_ph at 20 C", lo_open=True))
+    inductance_h: float = field(default=3.7e-3, metadata=field_spec(0.0, 1.0, "H", "L_d = L_q", lo_open=True))
+    flux_linkage_wb: float = field(
+        default=61.3e-3, metadata=field_spec(0.0, 10.0, "Wb", "PM flux linkage psi_m", lo_open=True))
     copper_temperature_coefficient_per_k: float = field(
-        default=0.0039, metadata=_spec(0.0, 0.01, "1/K", "resistance rise per kelvin"))
+        default=0.0039, metadata=field_spec(0.0, 0.01, "1/K", "resistance rise per kelvin"))
 
     @property
     def torque_constant_nm_per_a_peak(self) -> float:
@@ -79,10 +84,10 @@ class MotorParameters(_Validated):
 
 
 @dataclass(frozen=True)
-class InverterParameters(_Validated):
+class InverterParameters(Validated):
     """Average-model two-level inverter with SVPWM (linear range |v| <= V_dc / sqrt(3))."""
 
-    bus_voltage_v: float = field(default=270.0, metadata=_spec(10.0, 1000.0, "V", "DC bus voltage"))
+    bus_voltage_v: float = field(default=270.0, metadata=field_spec(10.0, 1000.0, "V", "DC bus voltage"))
 
     @property
     def voltage_limit_v(self) -> float:
@@ -90,21 +95,25 @@ class InverterParameters(_Validated):
 
 
 @dataclass(frozen=True)
-class ControlParameters(_Validated):
+class ControlParameters(Validated):
     """Cascaded loops (sheet section 2): gains from the pole-zero-cancellation design."""
 
-    current_rate_hz: float = field(default=16000.0, metadata=_spec(1000.0, 1e5, "Hz", "current loop rate"))
-    speed_rate_hz: float = field(default=4000.0, metadata=_spec(100.0, 1e5, "Hz", "speed loop rate"))
-    position_rate_hz: float = field(default=1000.0, metadata=_spec(10.0, 1e5, "Hz", "position loop rate"))
-    current_bandwidth_hz: float = field(default=1000.0, metadata=_spec(10.0, 5000.0, "Hz", "current loop bandwidth"))
-    speed_kp_a_s_per_rad: float = field(default=0.081, metadata=_spec(0.0, 10.0, "A s/rad", "speed PI gain", lo_open=True))
-    speed_zero_hz: float = field(default=10.0, metadata=_spec(0.0, 1000.0, "Hz", "speed PI zero"))
-    position_kp_per_s: float = field(default=18.9, metadata=_spec(0.0, 1000.0, "1/s", "position P gain on the motor angle"))
+    current_rate_hz: float = field(default=16000.0, metadata=field_spec(1000.0, 1e5, "Hz", "current loop rate"))
+    speed_rate_hz: float = field(default=4000.0, metadata=field_spec(100.0, 1e5, "Hz", "speed loop rate"))
+    position_rate_hz: float = field(default=1000.0, metadata=field_spec(10.0, 1e5, "Hz", "position loop rate"))
+    current_bandwidth_hz: float = field(
+        default=1000.0, metadata=field_spec(10.0, 5000.0, "Hz", "current loop bandwidth"))
+    speed_kp_a_s_per_rad: float = field(
+        default=0.081, metadata=field_spec(0.0, 10.0, "A s/rad", "speed PI gain", lo_open=True))
+    speed_zero_hz: float = field(default=10.0, metadata=field_spec(0.0, 1000.0, "Hz", "speed PI zero"))
+    position_kp_per_s: float = field(
+        default=18.9, metadata=field_spec(0.0, 1000.0, "1/s", "position P gain on the motor angle"))
     speed_limit_rad_per_s: float = field(
-        default=1000.0 * 2 * math.pi / 60, metadata=_spec(0.0, 2000.0, "rad/s", "motor speed limit", lo_open=True))
-    current_limit_a: float = field(default=8.2, metadata=_spec(0.0, 100.0, "A", "i_q limit (peak)", lo_open=True))
+        default=1000.0 * 2 * math.pi / 60,
+        metadata=field_spec(0.0, 2000.0, "rad/s", "motor speed limit", lo_open=True))
+    current_limit_a: float = field(default=8.2, metadata=field_spec(0.0, 100.0, "A", "i_q limit (peak)", lo_open=True))
 
-    def _check(self) -> None:
+    def check_rules(self) -> None:
         for name, rate in (("speed_rate_hz", self.speed_rate_hz), ("position_rate_hz", self.position_rate_hz)):
             ratio = self.current_rate_hz / rate
             if abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
@@ -113,7 +122,7 @@ class ControlParameters(_Validated):
 
 
 @dataclass(frozen=True)
-class ActuatorParameters(_Validated):
+class ActuatorParameters(Validated):
     """The whole actuator: gearbox parameters, motor, inverter, control, linkage, screw."""
 
     gearbox: GearboxParameters = field(default_factory=lambda: preset("ema"))
@@ -122,7 +131,7 @@ class ActuatorParameters(_Validated):
     control: ControlParameters = field(default_factory=ControlParameters)
     linkage: FlapLinkage = field(default_factory=FlapLinkage)
     screw_axial_stiffness_n_per_m: float = field(
-        default=160e6, metadata=_spec(1e5, 1e10, "N/m", "overall actuator axial stiffness (sheet: 160 N/um)"))
+        default=160e6, metadata=field_spec(1e5, 1e10, "N/m", "overall actuator axial stiffness (sheet: 160 N/um)"))
 
     @property
     def screw_torsional_stiffness_n_m_per_rad(self) -> float:
@@ -186,10 +195,10 @@ def _fill_channels(kind, q, qd, wraps, i_d, i_q, vd, vq, f, t_load, flap_cmd, au
     n_aux = aux.shape[0]
     for c in range(n_aux):
         cur[c] = aux[c]
-    period = p[G.P_PERIOD]
+    period = p[K.P_PERIOD]
     theta_l = q[0] + wraps * period
     theta_c = theta_l + q[1]
-    theta_m = e[E_RATIO] * theta_c + G._motor_twist(kind, q, p)
+    theta_m = e[E_RATIO] * theta_c + K.motor_twist(kind, q, p)
     pp = e[E_P]
     th_e = pp * theta_m
     ia = math.cos(th_e) * i_d - math.sin(th_e) * i_q
@@ -213,7 +222,7 @@ def _fill_channels(kind, q, qd, wraps, i_d, i_q, vd, vq, f, t_load, flap_cmd, au
     cur[o + 15] = t_load
 
 
-# One compiled entry point per gearbox model, chosen in Python (``_EMA_KERNELS``), so a run
+# One compiled entry point per gearbox model, chosen in Python (``EMA_KERNELS``), so a run
 # compiles only its own model's kernel (a run-time branch here would compile both: about
 # 70 s of a fresh install's first run); ``_ema_kernel_kind`` gets the kind as a literal.
 @numba.njit(cache=True)
@@ -242,10 +251,10 @@ def _ema_kernel_kind(kind, q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_
     kind = numba.literally(kind)  # one compiled kernel per gearbox model
     n_ch = out.shape[1]
     n_aux = n_ch - N_EMA_CH
-    aux, scratch, gen, phys, buf, k1, qs, qds, bps = G._workspace(q.shape[0], n_aux, psi.shape[0])
+    aux, scratch, gen, phys, buf, k1, qs, qds, bps = K.workspace(q.shape[0], n_aux, psi.shape[0])
     acc = np.zeros(n_ch)
     cur = np.zeros(n_ch)
-    period = p[G.P_PERIOD]
+    period = p[K.P_PERIOD]
     ratio = e[E_RATIO]
     pp = e[E_P]
     wraps = wraps0
@@ -263,8 +272,8 @@ def _ema_kernel_kind(kind, q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_
     k_step = 0
     for k in range(n_ctrl):
         # ---- samples at t_k, control laws (applied from the next period on)
-        theta_m = ratio * (q[0] + wraps * period + q[1]) + G._motor_twist(kind, q, p)
-        w_m = ratio * (qd[0] + qd[1]) + G._motor_twist(kind, qd, p)
+        theta_m = ratio * (q[0] + wraps * period + q[1]) + K.motor_twist(kind, q, p)
+        w_m = ratio * (qd[0] + qd[1]) + K.motor_twist(kind, qd, p)
         flap_cmd = pos_ref[k] / ratio * e[E_FPC]
         if mode == 0 and k % int(e[E_DIV_P]) == 0:
             w_ref = _clamp(speed_ff[k] + e[E_KPP] * (pos_ref[k] - theta_m), e[E_WLIM])
@@ -298,15 +307,15 @@ def _ema_kernel_kind(kind, q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_
         s = f * qd[0] / (abs(f) * e[E_W0] + 1e-12)
         s = min(max(s, -1.0), 1.0)
         t_load = f * e[E_LEAD] / (2 * math.pi) * (0.5 * (1 + s) / e[E_ETA] + 0.5 * (1 - s) * e[E_ETA_BACK])
-        p[G.P_TLOAD] = t_load
+        p[K.P_TLOAD] = t_load
         # ---- mechanical steps
         for s_i in range(n_sub):
             t = k_step * dt
-            w_m = ratio * (qd[0] + qd[1]) + G._motor_twist(kind, qd, p)
+            w_m = ratio * (qd[0] + qd[1]) + K.motor_twist(kind, qd, p)
             id0, iq0 = i_d, i_q
             i_d, i_q = _electrical_rk4(i_d, i_q, vd, vq, pp * w_m, e, dt)
-            p[G.P_TIN] = 1.5 * pp * e[E_PSI] * 0.5 * (iq0 + i_q)
-            G._model_rhs(kind, t, q, qd, p, psi, minv, tab, k1, aux, gen, phys, True)
+            p[K.P_TIN] = 1.5 * pp * e[E_PSI] * 0.5 * (iq0 + i_q)
+            K.model_rhs(kind, t, q, qd, p, psi, minv, tab, k1, aux, gen, phys, True)
             _fill_channels(kind, q, qd, wraps, id0, iq0, vd, vq, f, t_load, flap_cmd, aux, p, e, cur)
             if s_i % steps_per_block == 0:
                 if k_step > 0:
@@ -319,14 +328,14 @@ def _ema_kernel_kind(kind, q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_
                 for c in range(n_ch):
                     acc[c] += cur[c]
             q_prev0 = q[0]
-            G._step(kind, t, q, qd, dt, p, psi, minv, tab, k1, buf, scratch, gen, phys, qs, qds, bps)
+            K.model_step(kind, t, q, qd, dt, p, psi, minv, tab, k1, buf, scratch, gen, phys, qs, qds, bps)
             if q[0] < q_prev0 - 0.5 * period:
                 wraps += 1
             elif q[0] > q_prev0 + 0.5 * period:
                 wraps -= 1
             k_step += 1
     # close the last block with the final state
-    G._model_rhs(kind, k_step * dt, q, qd, p, psi, minv, tab, k1, aux, gen, phys, True)
+    K.model_rhs(kind, k_step * dt, q, qd, p, psi, minv, tab, k1, aux, gen, phys, True)
     _fill_channels(kind, q, qd, wraps, i_d, i_q, vd, vq, f, t_load, flap_cmd, aux, p, e, cur)
     for c in range(n_ch):
         out[blk, c] = (acc[c] + 0.5 * cur[c]) / steps_per_block
@@ -337,7 +346,8 @@ def _ema_kernel_kind(kind, q, qd, wraps0, i_d, i_q, ctrl0, dt, n_sub, steps_per_
 # Python side
 # ---------------------------------------------------------------------------------------------
 
-_EMA_KERNELS = {FULL: _ema_kernel_full, QUASI_STATIC: _ema_kernel_quasi_static}
+#: The actuator kernel of each gearbox model kind (one compiled entry point per kind).
+EMA_KERNELS = {FULL: _ema_kernel_full, QUASI_STATIC: _ema_kernel_quasi_static}
 
 
 @dataclass
@@ -357,7 +367,7 @@ class EmaResult:
     info: dict
 
     def to_frame(self):
-        import pandas as pd
+        import pandas as pd  # heavy, only for a DataFrame: not imported with the simulator
 
         return pd.DataFrame({"time_s": self.time_s, **self.signals})
 
@@ -442,8 +452,8 @@ def simulate_ema(actuator: ActuatorParameters, mission: MissionProfile, t_start_
     case = G.GearboxCase(sun_speed_rpm=0.0, input_torque_nm=t_in0, crack_depth_m=crack_depth_m,
                          temperature_c=temperature_c, load="torque", load_torque_nm=t_load0,
                          friction_speed_rpm=w_move * 60 / (2 * math.pi))
-    p, q0, qd0, tab, info = model._case_vector(case)
-    period = p[G.P_PERIOD]
+    p, q0, qd0, tab, info = model.case_vector(case)
+    period = p[K.P_PERIOD]
     theta_l0 = float(flap_cmd[0]) / fpc - q0[1]
     wraps0 = int(math.floor(theta_l0 / period))
     q0[0] = theta_l0 - wraps0 * period
@@ -473,11 +483,11 @@ def simulate_ema(actuator: ActuatorParameters, mission: MissionProfile, t_start_
     out = np.empty((n_blocks, n_ch))  # the kernel writes every block
     psi = np.asarray(gs.planet_angles_rad)
     mode_i = {"position": 0, "speed": 1, "current": 2}[mode]
-    _EMA_KERNELS[model.kind](q0, qd0, wraps0, 0.0, iq0, ctrl0, dt, n_sub, spb, n_ctrl, p, psi, model.minv_for(case),
+    EMA_KERNELS[model.kind](q0, qd0, wraps0, 0.0, iq0, ctrl0, dt, n_sub, spb, n_ctrl, p, psi, model.minv_for(case),
                              tab, e, mode_i, pos_ref, speed_ff, speed_ref, iq_ref, force, out)
     if not np.all(np.isfinite(out)):
         raise FloatingPointError(f"actuator simulation diverged (mission {mission.name}, t {t_start_s} s)")
-    names = G.CHANNELS + G._planet_channels(n_pl) + EMA_CHANNELS
+    names = G.CHANNELS + G.planet_channels(n_pl) + EMA_CHANNELS
     if not planet_channels:  # only the planet channels that make truth channels
         keep = [k for k, name in enumerate(names) if not name.endswith(tuple(f"_{j + 1}" for j in range(n_pl)))
                 or name.startswith(("truth_cracked_tooth_force_n_", "sun_planet_stiffness_n_per_m_"))]
@@ -493,6 +503,6 @@ def simulate_ema(actuator: ActuatorParameters, mission: MissionProfile, t_start_
     for j in range(n_pl):
         sig[f"truth_sun_planet_stiffness_n_per_m_{j + 1}"] = sig.pop(f"sun_planet_stiffness_n_per_m_{j + 1}")
     time = t_start_s + np.arange(data.shape[1]) / sample_rate_hz
-    info = {**info, "critical_depth_m": model.tables.critical_crack_depth_m}
+    info = {**info, "critical_depth_m": ligament_depth_m(model.params)}
     return EmaResult(time, sig, sample_rate_hz, actuator, mission.name, t_start_s, crack_depth_m, temperature_c,
                      dt, info)

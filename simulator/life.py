@@ -29,7 +29,7 @@ Chain per engagement of the cracked tooth (one load cycle, R ~ 0; sheet section 
    grows by da/dN in that engagement (one engagement = one cycle, so the "block" is a single
    cycle: no Euler step over a large block), compiled with numba.
 6. Failure: the first of (a) the depth reaches ``critical_depth_m`` (default: the stiffness
-   model's ligament depth, ``GearboxModel.tables.critical_crack_depth_m``; cycles interpolated
+   model's ligament depth, ``stiffness.ligament_depth_m``; cycles interpolated
    inside the failing engagement) and (b) K_max = dK/(1 - R) >= K_c in an engagement (the
    K_c depth at that engagement's stress; the peak-stress engagement of a flight reaches it
    first).
@@ -86,11 +86,16 @@ from typing import Any, Callable
 import numba
 import numpy as np
 from scipy.interpolate import PchipInterpolator
-from scipy.signal import lfilter
+from scipy.signal import bilinear, lfilter
 
 from simulator import crack
 from simulator.crack import CrackGrowthMaterial
-from simulator.params import _spec, _Validated
+from simulator.gearbox import GearboxCase, GearboxModel
+from simulator.geometry import sun_planet_mesh
+from simulator.missions import MISSIONS, TURBULENCE_LEVELS, engagement_loads, mission
+from simulator.params import PRESETS, preset
+from simulator.stiffness import ligament_depth_m
+from simulator.validation import Validated, field_spec
 
 __all__ = [
     "GEOMETRY",
@@ -132,14 +137,6 @@ def _fail(name: str, value, rule: str):
     raise ValueError(f"{name}: value {value!r} {rule}")
 
 
-def _optional(lo, hi, unit, doc, **kw):
-    return {**_spec(lo, hi, unit, doc, **kw), "optional": True}
-
-
-def _int_spec(lo: int, hi: int | None, doc: str):
-    return {**_spec(lo, hi, "-", doc), "integer": True}
-
-
 # --------------------------------------------------------------------------------------
 # Scenario
 # --------------------------------------------------------------------------------------
@@ -150,7 +147,7 @@ EMA_INITIAL_FLAW_M = 0.55e-3
 
 
 @dataclass(frozen=True)
-class LifeScenario(_Validated):
+class LifeScenario(Validated):
     """Everything a run-to-failure life needs; the defaults are the calibrated ``ema`` scenario.
 
     Per-unit scatter (drawn once per seed): log10 C ~ N(log10 C_material, ``log10_c_scatter``),
@@ -180,55 +177,53 @@ class LifeScenario(_Validated):
     material: CrackGrowthMaterial = field(default_factory=CrackGrowthMaterial.ema)
     law: str = "nasgro"
     geometry: str = "tada"
-    r_ratio: float = field(default=0.0, metadata=_spec(-1.0, 0.95, "-", "stress ratio R of every engagement"))
-    initial_flaw_m: float = field(default=EMA_INITIAL_FLAW_M, metadata=_spec(
+    r_ratio: float = field(default=0.0, metadata=field_spec(-1.0, 0.95, "-", "stress ratio R of every engagement"))
+    initial_flaw_m: float = field(default=EMA_INITIAL_FLAW_M, metadata=field_spec(
         0.0, 0.1, "m", "median initial flaw depth", lo_open=True))
-    initial_flaw_scatter: float = field(default=0.05, metadata=_spec(
+    initial_flaw_scatter: float = field(default=0.05, metadata=field_spec(
         0.0, 1.0, "-", "sigma of ln(initial flaw), per unit (estimate)"))
-    log10_c_scatter: float = field(default=0.15, metadata=_spec(
+    log10_c_scatter: float = field(default=0.15, metadata=field_spec(
         0.0, 1.0, "decades", "sigma of log10 C, per unit (estimate, see the module docstring)"))
-    delta_k0_scatter: float = field(default=0.05, metadata=_spec(
+    delta_k0_scatter: float = field(default=0.05, metadata=field_spec(
         0.0, 1.0, "-", "sigma of ln(dK_0), per unit (estimate)"))
     mission: str = "ema_flight"
     turbulence_levels: tuple[str, ...] = tuple(level for level, _ in TURBULENCE_MIX)
     turbulence_probabilities: tuple[float, ...] = tuple(p for _, p in TURBULENCE_MIX)
-    flight_load_scatter: float = field(default=0.05, metadata=_spec(
+    flight_load_scatter: float = field(default=0.05, metadata=field_spec(
         0.0, 0.5, "-", "relative sigma of a flight's load level (airspeed / weight scatter; estimate)"))
-    flights_per_day: float = field(default=7.0, metadata=_spec(
+    flights_per_day: float = field(default=7.0, metadata=field_spec(
         0.0, 50.0, "1/day", "flights per day (sheet section 6: 6-8)", lo_open=True))
-    flight_hours_per_flight: float = field(default=1.0, metadata=_spec(
+    flight_hours_per_flight: float = field(default=1.0, metadata=field_spec(
         0.0, 24.0, "h", "flight hours per flight (sheet section 6: about 1 h)", lo_open=True))
-    face_load_factor: float = field(default=1.2, metadata=_spec(
+    face_load_factor: float = field(default=1.2, metadata=field_spec(
         1.0, 3.0, "-", "ISO 6336 K_Fbeta on the root stress (sheet section 8: 1.2)"))
-    gear_efficiency_forward: float = field(default=0.97, metadata=_spec(
+    gear_efficiency_forward: float = field(default=0.97, metadata=field_spec(
         0.0, 1.0, "-", "stage efficiency, sun driving (sheet section 3)", lo_open=True))
-    gear_efficiency_back: float = field(default=0.96, metadata=_spec(
+    gear_efficiency_back: float = field(default=0.96, metadata=field_spec(
         0.0, 1.0, "-", "stage efficiency, carrier back-driving (sheet section 3)", lo_open=True))
-    critical_depth_m: float | None = field(default=None, metadata=_optional(
-        0.0, 0.1, "m", "failure depth (None: the stiffness model's ligament depth)", lo_open=True))
-    max_flights: int = field(default=20000, metadata=_int_spec(1, 1_000_000, "flights simulated at most"))
+    critical_depth_m: float | None = field(default=None, metadata=field_spec(
+        0.0, 0.1, "m", "failure depth (None: the stiffness model's ligament depth)", lo_open=True, optional=True))
+    max_flights: int = field(
+        default=20000, metadata=field_spec(1, 1_000_000, "-", "flights simulated at most", integer=True))
     snapshot_mode: str = "life_fraction"
     snapshot_points: tuple[float, ...] = tuple(float(x) for x in np.linspace(0.0, 0.95, 20))
-    constant_stress_range_pa: float | None = field(default=None, metadata=_optional(
-        0.0, 1e10, "Pa", "bench spectrum: root stress range of every cycle"))
-    constant_cycles_per_flight: int = field(default=911, metadata=_int_spec(
-        1, 100_000_000, "bench spectrum: cycles per flight"))
-    dynamic_load_factor: float | None = field(default=None, metadata=_optional(
-        0.0, 10.0, "-", "fixed K_dyn instead of the gearbox runs", lo_open=True))
+    constant_stress_range_pa: float | None = field(default=None, metadata=field_spec(
+        0.0, 1e10, "Pa", "bench spectrum: root stress range of every cycle", optional=True))
+    constant_cycles_per_flight: int = field(
+        default=911, metadata=field_spec(1, 100_000_000, "-", "bench spectrum: cycles per flight", integer=True))
+    dynamic_load_factor: float | None = field(default=None, metadata=field_spec(
+        0.0, 10.0, "-", "fixed K_dyn instead of the gearbox runs", lo_open=True, optional=True))
     dynamic_depth_fractions: tuple[float, ...] = (0.0, 0.3, 0.55, 0.75, 0.9)
     dynamic_sun_torques_nm: tuple[float, ...] = (0.8, 2.0)
-    dynamic_sun_speed_rpm: float = field(default=490.0, metadata=_spec(
+    dynamic_sun_speed_rpm: float = field(default=490.0, metadata=field_spec(
         1.0, 20000.0, "rpm", "sun speed of the gearbox runs (3 deg/s flap rate: 490 rpm)"))
-    dynamic_duration_s: float = field(default=0.3, metadata=_spec(
+    dynamic_duration_s: float = field(default=0.3, metadata=field_spec(
         0.05, 5.0, "s", "recorded length of each gearbox run (after its settling time)"))
-    dynamic_sample_rate_hz: float = field(default=20000.0, metadata=_spec(
+    dynamic_sample_rate_hz: float = field(default=20000.0, metadata=field_spec(
         1000.0, 200000.0, "Hz", "output rate of the gearbox runs (resolves the force peak)"))
-    seed: int = field(default=0, metadata=_int_spec(0, None, "seed of the SeedSequence"))
+    seed: int = field(default=0, metadata=field_spec(0, None, "-", "seed of the SeedSequence", integer=True))
 
-    def _check(self) -> None:
-        from simulator.missions import MISSIONS
-        from simulator.params import PRESETS
-
+    def check_rules(self) -> None:
         where = "LifeScenario"
         if self.preset not in PRESETS:
             _fail(f"{where}.preset", self.preset, f"must be one of {sorted(PRESETS)}")
@@ -241,8 +236,6 @@ class LifeScenario(_Validated):
         if self.mission not in MISSIONS:
             _fail(f"{where}.mission", self.mission, f"must be one of {sorted(MISSIONS)}")
         levels, probs = self.turbulence_levels, self.turbulence_probabilities
-        from simulator.missions import TURBULENCE_LEVELS
-
         if not isinstance(levels, tuple) or not levels or any(lv not in TURBULENCE_LEVELS for lv in levels):
             _fail(f"{where}.turbulence_levels", levels, f"must be a non-empty tuple of {list(TURBULENCE_LEVELS)}")
         if (not isinstance(probs, tuple) or len(probs) != len(levels)
@@ -279,10 +272,8 @@ class LifeScenario(_Validated):
 
 
 @functools.lru_cache(maxsize=4)
-def _gearbox_model(preset_name: str):
-    from simulator.gearbox import GearboxModel
-    from simulator.params import preset
-
+def _gearbox_model(preset_name: str) -> GearboxModel:
+    """The preset's gearbox model of the K_dyn runs (built once per preset)."""
     return GearboxModel(preset(preset_name))
 
 
@@ -339,11 +330,9 @@ def dynamic_load_table(preset_name: str = "ema", depth_fractions: tuple[float, .
     At 490 rpm a relative sun revolution takes 0.16 s, so 0.3 s holds every planet's
     engagement with the cracked tooth at least once.
     """
-    from simulator.gearbox import GearboxCase
-
     model = _gearbox_model(preset_name)
     gs = model.params.gear_set
-    lig = float(model.tables.critical_crack_depth_m)
+    lig = ligament_depth_m(model.params)
     depths = np.array([f * lig for f in depth_fractions])
     torques = np.array(sun_torques_nm, dtype=float)
     factors = np.zeros((len(depths), len(torques)))
@@ -389,9 +378,6 @@ class RootStressModel:
 @functools.lru_cache(maxsize=4)
 def root_stress_model(preset_name: str = "ema") -> RootStressModel:
     """ISO 6336-3 method B factors of the preset's sun (``crack.iso6336_root_factors``)."""
-    from simulator.geometry import sun_planet_mesh
-    from simulator.params import preset
-
     gs = preset(preset_name).gear_set
     mesh = sun_planet_mesh(gs)
     r = gs.pitch_radius_m("sun")
@@ -437,8 +423,6 @@ class _SegmentGust:
     """
 
     def __init__(self, profile, k: int):
-        from scipy.signal import bilinear
-
         seg = profile.segments[k]
         gust = profile.segment_gust(k)
         self.start_s = seg.start_s
@@ -471,8 +455,6 @@ class _MissionSpectra:
     """Draws flight spectra of a scenario (missions.engagement_loads, sheet sections 0 and 6)."""
 
     def __init__(self, scenario: LifeScenario, stress: RootStressModel):
-        from simulator.missions import mission
-
         self.sc = scenario
         self.stress = stress
         base = mission(scenario.mission)
@@ -487,8 +469,6 @@ class _MissionSpectra:
         the gusts of ``MissionProfile.hinge_moment_nm`` (H_aero = f q S c [C_h (1 + 2 u_g/V)
         + C_halpha w_g/V], V true airspeed), identical to ``engagement_loads(profile,
         rng=rng)`` for the same Generator state (checked in tests/test_life.py)."""
-        from simulator.missions import engagement_loads
-
         st = self.stress
         prof = self.profiles[level]
         loads = engagement_loads(prof, st.ratio, st.n_planets, phase=phase)
@@ -562,7 +542,7 @@ def scenario_dynamic_load(scenario: LifeScenario) -> DynamicLoadTable:
         _fail("scenario", scenario, "must be a LifeScenario")
     sc = scenario
     if sc.constant_stress_range_pa is not None or sc.dynamic_load_factor is not None:
-        ligament = float(_gearbox_model(sc.preset).tables.critical_crack_depth_m)
+        ligament = ligament_depth_m(preset(sc.preset))
         return _constant_table(1.0 if sc.constant_stress_range_pa is not None else sc.dynamic_load_factor, ligament)
     return dynamic_load_table(sc.preset, sc.dynamic_depth_fractions, sc.dynamic_sun_torques_nm,
                               sc.dynamic_sun_speed_rpm, sc.dynamic_duration_s, sc.dynamic_sample_rate_hz)
@@ -747,7 +727,7 @@ class LifeResult:
         return 1.0 - float(self.growing_engagements.sum()) / total if total else 1.0
 
     def to_frame(self):
-        import pandas as pd
+        import pandas as pd  # heavy, only for a DataFrame: not imported with the simulator
 
         return pd.DataFrame({"flight_index": self.flight_index, "cycles": self.cycles,
                              "flight_hours": self.flight_hours, "depth_m": self.depth_m,
@@ -814,7 +794,7 @@ def simulate_life(scenario: LifeScenario,
 
     stress = root_stress_model(sc.preset)
     width = stress.section_width_m
-    ligament = float(_gearbox_model(sc.preset).tables.critical_crack_depth_m)
+    ligament = ligament_depth_m(preset(sc.preset))
     a_fail = sc.critical_depth_m if sc.critical_depth_m is not None else ligament
     a_fail = min(a_fail, width * (1.0 - 1e-6))
     if not a_i < a_fail:
@@ -922,8 +902,6 @@ def crack_grow_summary(law: str, initial_depth_m: float, final_depth_m: float, s
     given; ``crack.cycles_to_grow`` integrates. ``cycles`` is None if the crack arrests
     (reason "arrested"); "unstable" means K_max reached K_c at ``a_final_m`` first.
     """
-    from simulator.params import PRESETS
-
     if law not in _LAW_CODE:
         _fail("law", law, f"must be one of {sorted(_LAW_CODE)}")
     if preset not in PRESETS:
