@@ -25,7 +25,6 @@ parameters depend only on the recipe seed and its index, never on the worker or 
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import itertools
 import tomllib
@@ -36,6 +35,10 @@ from typing import Any
 import numpy as np
 
 from phm.data.spec import SpecContext
+from simulator.missions import MISSIONS, mission
+from simulator.params import PRESETS
+from simulator.params import preset as preset_parameters
+from simulator.stiffness import ligament_depth_m
 
 __all__ = ["Recipe", "Window", "Band", "SeverityClass", "LifeUnit", "RunToFailure", "Labels", "load_recipe",
            "recipe_from_dict", "derive_seed", "MODES"]
@@ -287,15 +290,6 @@ _TOP = ("name", "description", "seed", "preset", "mode", "runs", "repeats", "rec
         "temperature", "damage", "run_to_failure", "labels")
 
 
-@functools.lru_cache(maxsize=4)
-def _critical_depth_m(preset_name: str) -> float:
-    """The preset's ligament (critical) crack depth of the sun tooth (stiffness model)."""
-    from simulator.gearbox import GearboxModel
-    from simulator.params import preset
-
-    return float(GearboxModel(preset(preset_name)).tables.critical_crack_depth_m)
-
-
 def load_recipe(path) -> Recipe:
     """Read and validate a recipe TOML file (ValueError naming the file and key on any problem)."""
     path = Path(path)
@@ -314,9 +308,6 @@ def load_recipe(path) -> Recipe:
 
 def recipe_from_dict(data: dict, where: str = "recipe", source_text: str = "") -> Recipe:
     """Validate a parsed recipe (see ``load_recipe``); ``where`` names it in errors."""
-    from simulator.missions import MISSIONS, mission
-    from simulator.params import PRESETS
-
     c = SpecContext(where)
     c.table(data, "", _TOP)
     name = c.string(data, "name", doc="the dataset name, used in file names")
@@ -414,7 +405,7 @@ def recipe_from_dict(data: dict, where: str = "recipe", source_text: str = "") -
     def check_depth(full: str, d: float) -> None:
         nonlocal crit
         if crit is None:
-            crit = _critical_depth_m(preset)
+            crit = ligament_depth_m(preset_parameters(preset))
         if not d < crit:
             c.fail(full, d, f"m must be below the critical (ligament) depth {crit:.6g} m of the {preset!r} sun tooth")
         if classes and d > classes[-1].max_depth_m:

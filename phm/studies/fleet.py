@@ -99,7 +99,7 @@ from phm.prognosis.oracle import GridPosterior
 from simulator import life
 from simulator.life import LifeResult, LifeScenario, simulate_life
 from simulator.params import preset
-from simulator.stiffness import build_stiffness_tables
+from simulator.stiffness import ligament_depth_m
 
 __all__ = [
     "OBSERVATION_COLUMNS",
@@ -393,8 +393,7 @@ class FleetObservations:
         if scenario.critical_depth_m is not None:
             failure_depth = float(scenario.critical_depth_m)
         if failure_depth is None:
-            failure_depth = float(build_stiffness_tables(preset(scenario.preset),
-                                                         crack_depths_m=[0.0]).critical_crack_depth_m)
+            failure_depth = ligament_depth_m(preset(scenario.preset))
             notes.append(f"no critical_depth_m labels: failure at the {scenario.preset} stiffness model's ligament "
                          f"depth {failure_depth * 1e3:.3f} mm")
         runouts = sorted({int(r.unit_id) for r in table.itertuples() if not math.isfinite(r.truth_flights_to_failure)})

@@ -20,7 +20,8 @@ from simulator.geometry import planet_ring_mesh, sun_planet_mesh
 from simulator.life import LifeScenario, crack_grow_summary, life_summary, simulate_life
 from simulator.missions import MISSIONS
 from simulator.params import preset
-from simulator.stiffness import build_stiffness_tables, iso6336_mesh_stiffness, iso6336_single_pair_stiffness
+from simulator.stiffness import (build_stiffness_tables, iso6336_mesh_stiffness, iso6336_single_pair_stiffness,
+                                 ligament_depth_m)
 
 __all__ = ["stiffness_summary", "stiffness_job", "gearbox_job", "ema_job", "life_job", "crack_grow_summary"]
 
@@ -41,8 +42,7 @@ def stiffness_summary(preset_name: str, crack_depth_m: float | None = None,
     params = preset(preset_name)
     gs = params.gear_set
     sp, rp = sun_planet_mesh(gs), planet_ring_mesh(gs)
-    probe = build_stiffness_tables(params, crack_depths_m=[0.0], method=method)
-    q_crit = probe.critical_crack_depth_m
+    q_crit = ligament_depth_m(params)
     if crack_depth_m is not None:
         if not 0.0 <= crack_depth_m <= q_crit:
             fail("stiffness_summary.crack_depth_m", crack_depth_m,
