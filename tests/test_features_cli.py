@@ -157,27 +157,27 @@ def test_windows_give_several_rows_per_recording(dataset_dir):
 
 def test_table_or_dataset_caches_and_recomputes(fresh_copy, tmp_path):
     t0 = time.perf_counter()
-    first = D.table_or_dataset(fresh_copy, progress=False)
+    first, run = D.feature_table(fresh_copy, progress=False)
     t_first = time.perf_counter() - t0
-    assert not D.LAST_RUN["cached"]
+    assert not run["cached"]
     cached_files = sorted((fresh_copy / D.CACHE_DIR).glob("*.parquet"))
     assert len(cached_files) == 1
     t0 = time.perf_counter()
-    second = D.table_or_dataset(fresh_copy, progress=False)
+    second, run = D.feature_table(fresh_copy, progress=False)
     t_second = time.perf_counter() - t0
-    assert D.LAST_RUN["cached"]
+    assert run["cached"]
     pd.testing.assert_frame_equal(first, second)
     assert t_second < 0.5 * t_first, (t_first, t_second)
     # other parameters: another cache entry, not the first one
-    windowed = D.table_or_dataset(fresh_copy, window_s=0.25, progress=False)
-    assert not D.LAST_RUN["cached"] and len(windowed) == 2 * N_RECORDINGS
+    windowed, run = D.feature_table(fresh_copy, window_s=0.25, progress=False)
+    assert not run["cached"] and len(windowed) == 2 * N_RECORDINGS
     assert len(list((fresh_copy / D.CACHE_DIR).glob("*.parquet"))) == 2
     # the dataset changes (a recording removed, manifest rebuilt): computed again
     victim = sorted(fresh_copy.glob("*.mcap"))[0]
     victim.unlink()
     rebuild_manifest(fresh_copy)
-    third = D.table_or_dataset(fresh_copy, progress=False)
-    assert not D.LAST_RUN["cached"]
+    third, run = D.feature_table(fresh_copy, progress=False)
+    assert not run["cached"]
     assert third["recording_id"].nunique() == N_RECORDINGS - 1
     assert len(list((fresh_copy / D.CACHE_DIR).glob("*.parquet"))) == 2  # the stale entry was replaced
     # a feature table file is read as it is

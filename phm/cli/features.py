@@ -48,9 +48,8 @@ def _cmd_features(args) -> int:
     gear = {"auto": None, "ema": GearTrain.ema(), "thesis": GearTrain.thesis()}[args.gear]
     progress = False if args.no_progress else None
     params = {k: tuple(v) for k, v in (("channels", args.channels), ("families", args.families)) if v}
-    table = D.table_or_dataset(src, gear=gear, window_s=args.window, overlap=args.overlap, progress=progress,
-                               cache=not args.no_cache, **params)
-    run = dict(D.LAST_RUN)
+    table, run = D.feature_table(src, gear=gear, window_s=args.window, overlap=args.overlap, progress=progress,
+                                 cache=not args.no_cache, **params)
     if not len(table):
         raise ValueError(f"DATASET: {args.dataset} gives no feature rows (no recordings, or all shorter than "
                          f"--window {args.window})")
@@ -143,7 +142,7 @@ def add_features_commands(subparsers) -> argparse.ArgumentParser:
                    help="analysis window [s] inside each recording (default: the whole recording)")
     p.add_argument("--overlap", type=fraction, default=0.0, metavar="F", help="window overlap fraction in [0, 1)")
     p.add_argument("--gear", choices=["auto", "ema", "thesis"], default="auto",
-                   help="gear train (default auto: from the recordings' preset)")
+                   help="gear train (default auto: from the recordings' gear-train metadata)")
     p.add_argument("--channels", type=_name_list, default=None, metavar="CH[,CH...]",
                    help="channels of the spectral, order and metrics families (default output_torque_nm,"
                         "motor_speed_rad_s,iq_a; motor_speed_rad_s,iq_a: the actuator's own signals, no torque sensor)")

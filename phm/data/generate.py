@@ -44,6 +44,7 @@ from phm.data.format import (
 )
 from phm.data.manifest import DATASET_NAME, MANIFEST_NAME, ManifestEntry, entry_from_info, read_manifest, write_manifest
 from phm.data.recipe import Recipe, load_recipe
+from phm.errors import ParameterError, fail
 from simulator.api import Scenario, simulate
 from simulator.ema import DEFAULT_FIDELITY, actuator_gearbox_model, ema_actuator
 from simulator.life import LifeScenario, simulate_life
@@ -193,21 +194,22 @@ class _Pool:
 class _Dask:
     def __init__(self, scheduler):
         try:
-            from distributed import Client
+            from distributed import Client  # dask: only for a run on a scheduler, heavy to import
         except ImportError:  # pragma: no cover
-            raise ValueError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from None
+            raise ParameterError("generate.scheduler", scheduler,
+                                 "needs dask.distributed: pip install 'dask[distributed]'") from None
         self.own = not hasattr(scheduler, "submit")
         if self.own:
             try:
                 self.client = Client(scheduler, timeout="20s")
             except (OSError, TimeoutError) as exc:
-                raise ValueError(f"--scheduler: cannot connect to the Dask scheduler at {scheduler!r} ({exc})") from None
+                raise ParameterError("generate.scheduler", scheduler, f"names no reachable Dask scheduler ({exc})") from None
         else:
             self.client = scheduler
         self.name = f"dask cluster {self.client.scheduler.address}"
 
     def map_unordered(self, fn, items):
-        from distributed import as_completed
+        from distributed import as_completed  # dask: only for a run on a scheduler
 
         futs = self.client.map(fn, items, pure=False)
         index = {f.key: i for i, f in enumerate(futs)}
@@ -237,10 +239,10 @@ def _warm_simulator() -> None:
 def _executor(workers: int | None, scheduler, n_jobs: int, warm: Callable[[], None] | None = None):
     if scheduler is not None:
         if workers is not None:
-            raise ValueError("--workers and --scheduler exclude each other (a cluster sizes itself)")
+            fail("generate.workers", workers, "and a scheduler exclude each other (a cluster sizes itself)")
         return _Dask(scheduler)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ValueError(f"--workers: value {workers!r} must be an integer >= 1")
+        fail("generate.workers", workers, "must be an integer >= 1")
     n = min(workers or default_workers(), max(1, n_jobs))
     return _Serial() if n == 1 else _Pool(n, warm)
 

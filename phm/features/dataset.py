@@ -56,7 +56,7 @@ from phm.features.signals import GearTrain, Signals
 from phm.features.transformers import FeatureExtractor, window_bounds
 from simulator.version import package_version
 
-__all__ = ["dataset_features", "table_or_dataset", "read_feature_table", "write_feature_table", "cache_key", "CACHE_DIR", "LAST_RUN", "BATCH_RECORDINGS", "BATCH_SECONDS"]
+__all__ = ["dataset_features", "table_or_dataset", "read_feature_table", "write_feature_table", "cache_key", "CACHE_DIR", "feature_table", "BATCH_RECORDINGS", "BATCH_SECONDS"]
 
 CACHE_DIR = "features"
 #: Recordings are read one at a time and handed to the extractor in batches of at most this
@@ -64,11 +64,6 @@ CACHE_DIR = "features"
 BATCH_RECORDINGS = 16
 BATCH_SECONDS = 60.0
 _CACHE_FORMAT = "phm.features.cache/1"
-#: What the most recent :func:`dataset_features` / :func:`table_or_dataset` call did:
-#: ``recordings`` (files read or listed in the cache), ``recorded_seconds``, ``seconds``,
-#: ``cached`` (True: table read from the cache), ``cache`` (its path or None), ``gear``.
-#: The CLI reports from it; informative only.
-LAST_RUN: dict[str, Any] = {}
 
 
 # --------------------------------------------------------------------------------------
@@ -139,6 +134,13 @@ def dataset_features(dataset_dir, gear: GearTrain | None = None, window_s: float
     got. Columns: the extractor's (``recording_id``, window bookkeeping, ``<channel>__<feature>
     __<unit>`` features, ``label_*``, ``cond_*``) plus ``unit_id`` and ``source_path``
     (module docstring)."""
+    return _dataset_features_run(dataset_dir, gear, window_s, overlap, progress, where, **extractor_params)[0]
+
+
+def _dataset_features_run(dataset_dir, gear: GearTrain | None = None, window_s: float | None = None,
+                     overlap: float = 0.0, progress: bool | None = True,
+                     where: Mapping[str, Any] | Callable | None = None, **extractor_params) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """:func:`dataset_features` and what the run did (recordings, recorded and wall seconds, gear)."""
     t_start = time.perf_counter()
     _check_params(extractor_params)
     ds = _open_dataset(dataset_dir, where)
@@ -204,10 +206,8 @@ def dataset_features(dataset_dir, gear: GearTrain | None = None, window_s: float
     if len(table) and "label_crack_depth_m" not in table:
         warnings.warn(f"{ds.directory}: no recording carries a crack_depth_m label: the table has no "
                       "label_crack_depth_m", RuntimeWarning)
-    LAST_RUN.clear()
-    LAST_RUN.update(recordings=n, recorded_seconds=recorded, seconds=time.perf_counter() - t_start, cached=False,
-                    cache=None, gear=asdict(gear), gear_source=gear_source)
-    return table
+    return table, {"recordings": n, "recorded_seconds": recorded, "seconds": time.perf_counter() - t_start,
+                   "cached": False, "cache": None, "gear": asdict(gear), "gear_source": gear_source}
 
 
 # --------------------------------------------------------------------------------------
@@ -303,16 +303,25 @@ def _file_stats(ds) -> dict[str, list[int]]:
     return out
 
 
-def table_or_dataset(path, *, gear: GearTrain | None = None, window_s: float | None = None, overlap: float = 0.0,
-                     progress: bool | None = None, where: Mapping[str, Any] | Callable | None = None,
-                     cache: bool = True, **extractor_params) -> pd.DataFrame:
+def table_or_dataset(path, **kwargs) -> pd.DataFrame:
+    """The table of :func:`feature_table` (same arguments)."""
+    return feature_table(path, **kwargs)[0]
+
+
+def feature_table(path, *, gear: GearTrain | None = None, window_s: float | None = None, overlap: float = 0.0,
+                  progress: bool | None = None, where: Mapping[str, Any] | Callable | None = None,
+                  cache: bool = True, **extractor_params) -> tuple[pd.DataFrame, dict[str, Any]]:
     """A feature table from ``path``: a ``.parquet`` / ``.csv`` table is read as it is (the other
     arguments must then be left at their defaults); a dataset folder (with ``manifest.jsonl``)
     gets :func:`dataset_features` with these arguments, cached in ``DIR/features/`` (module
     docstring): a second call with the same parameters on the same data reads the cached
     Parquet file; a regenerated, re-indexed or modified dataset is computed again.
     ``cache=False`` neither reads nor writes the cache. ``where`` given as a callable disables
-    the cache (it cannot be keyed). ValueError for anything else."""
+    the cache (it cannot be keyed). ValueError for anything else.
+
+    Returns (table, run): ``run`` says what was done: ``recordings`` (files read or listed in
+    the cache), ``recorded_seconds``, ``seconds``, ``cached`` (True: read from the cache),
+    ``cache`` (its path or None), ``gear`` and ``gear_source``."""
     p = Path(path)
     if not p.exists():
         raise ValueError(f"{path}: does not exist (expected a feature table .parquet/.csv or a dataset folder)")
@@ -322,15 +331,13 @@ def table_or_dataset(path, *, gear: GearTrain | None = None, window_s: float | N
                              "parameters apply to dataset folders only")
         t0 = time.perf_counter()
         table = read_feature_table(p)
-        LAST_RUN.clear()
-        LAST_RUN.update(recordings=int(table["recording_id"].nunique()) if "recording_id" in table else None,
-                        recorded_seconds=None, seconds=time.perf_counter() - t0, cached=False, cache=None)
-        return table
+        return table, {"recordings": int(table["recording_id"].nunique()) if "recording_id" in table else None,
+                       "recorded_seconds": None, "seconds": time.perf_counter() - t0, "cached": False, "cache": None}
     if not (p / "manifest.jsonl").is_file():
         raise ValueError(f"{path}: a folder without manifest.jsonl is not a dataset (incomplete generation? "
                          f"`phm dataset index {path}` rebuilds it)")
     if not cache or callable(where):
-        return dataset_features(p, gear, window_s, overlap, progress, where, **extractor_params)
+        return _dataset_features_run(p, gear, window_s, overlap, progress, where, **extractor_params)
 
     t0 = time.perf_counter()
     _check_params(extractor_params)
@@ -349,17 +356,13 @@ def table_or_dataset(path, *, gear: GearTrain | None = None, window_s: float | N
         try:
             side = json.loads(side_path.read_text(encoding="utf-8"))
             if side.get("params_key") == pkey and side.get("data_key") == dkey and side.get("files") == stats:
-                table = pd.read_parquet(table_path)
-                LAST_RUN.clear()
-                LAST_RUN.update(recordings=len(ds), recorded_seconds=side.get("recorded_seconds"),
-                                seconds=time.perf_counter() - t0, cached=True, cache=str(table_path),
-                                gear=asdict(gear_used), gear_source=gear_source,
-                                compute_seconds=side.get("seconds"))
-                return table
+                return pd.read_parquet(table_path), {
+                    "recordings": len(ds), "recorded_seconds": side.get("recorded_seconds"),
+                    "seconds": time.perf_counter() - t0, "cached": True, "cache": str(table_path),
+                    "gear": asdict(gear_used), "gear_source": gear_source, "compute_seconds": side.get("seconds")}
         except (OSError, ValueError, json.JSONDecodeError):  # unreadable cache entry: recompute
             pass
-    table = dataset_features(p, gear, window_s, overlap, progress, where, **extractor_params)
-    run = dict(LAST_RUN)
+    table, run = _dataset_features_run(p, gear, window_s, overlap, progress, where, **extractor_params)
     try:
         cdir.mkdir(exist_ok=True)
         for old in cdir.glob(f"features-{pkey[:16]}-*"):  # same parameters, older data
@@ -375,6 +378,4 @@ def table_or_dataset(path, *, gear: GearTrain | None = None, window_s: float | N
     except OSError as exc:
         warnings.warn(f"{cdir}: cannot write the feature cache ({exc}); the table is not cached", RuntimeWarning)
     run["seconds"] = time.perf_counter() - t0
-    LAST_RUN.clear()
-    LAST_RUN.update(run)
-    return table
+    return table, run

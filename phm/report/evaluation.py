@@ -7,16 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
-from phm.report.html import HtmlReport
+from phm.report.html import HtmlReport, pyplot
 
 
 def write_evaluation_report(result, model, path: str | Path, title: str | None = None) -> dict[str, Path]:
     """Write ``path`` (HTML) and ``path.with_suffix('.json')`` (the numbers)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     path = Path(path)
     rep = HtmlReport(title or f"Detector evaluation: {model.task} ({model.model_name})")
     rep.paragraph(f"Model trained on {model.n_training_rows} windows of {model.n_training_recordings} recordings "

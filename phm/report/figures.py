@@ -7,14 +7,14 @@ from pathlib import Path
 
 import numpy as np
 
+from phm.report.html import pyplot
+
 
 def _save(fig, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
+    pyplot().close(fig)
     return path
 
 
@@ -32,19 +32,10 @@ def _spectrum_panel(ax, x, sample_rate_hz: float, f_mesh_hz: float, f_sp_hz: flo
     ax.set_ylabel("output torque amplitude [N m]")
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_stiffness(tables, crack_depths_m, path: str | Path, title: str = "") -> Path:
     """Pair stiffness (healthy and cracked) and both meshes of every planet over one carrier
     revolution in rigid-body rotation (sun angle relative to the carrier = (z_r/z_s) theta_c)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(9, 10), constrained_layout=True)
     xi = np.linspace(0.0, tables.contact_ratio_sun_planet, 600)
     for depth in [0.0, *crack_depths_m]:
@@ -83,7 +74,7 @@ def _amplitude_spectrum(x, fs):
 def plot_gearbox(result, path: str | Path) -> Path:
     """Output torque, sun speed and accelerations over time, and the output-torque spectrum
     with the mesh harmonics and the sun-fault comb marked."""
-    plt = _pyplot()
+    plt = pyplot()
     s, t = result.signals, result.time_s
     fig, axes = plt.subplots(4, 1, figsize=(9, 11), constrained_layout=True)
     show = t <= min(t[-1], 10 / max(result.f_sp_hz, 1e-9))  # about ten fault periods
@@ -110,7 +101,7 @@ def plot_recording(frame, sample_rate_hz: float, f_sp_hz: float, f_mesh_hz: floa
                    path: str | Path) -> Path:
     """Phase currents, motor speed and output torque of a recording (a DataFrame as written by
     ``phm simulate ema``) and the output-torque spectrum with k f_sp and k f_mesh marked."""
-    plt = _pyplot()
+    plt = pyplot()
     t = frame["time_s"].to_numpy()
     fig, axes = plt.subplots(4, 1, figsize=(9, 11), constrained_layout=True)
     show = t <= t[0] + min(t[-1] - t[0], 0.25)
@@ -130,7 +121,7 @@ def plot_recording(frame, sample_rate_hz: float, f_sp_hz: float, f_mesh_hz: floa
 
 def plot_life(result, path: str | Path) -> Path:
     """Crack depth and peak root stress versus flights, with the snapshot points."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(2, 1, figsize=(9, 7), constrained_layout=True, sharex=True)
     axes[0].plot(result.flight_index, result.depth_m * 1e3, lw=1.2)
     axes[0].axhline(result.critical_depth_m * 1e3, color="C3", lw=0.8, ls="--", label="failure depth")

@@ -10,10 +10,21 @@ import json
 from pathlib import Path
 
 
-def figure_data_uri(fig) -> str:
-    """PNG of a matplotlib figure as a data URI (the figure is closed)."""
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend (files only, no display). Imported here, on
+    first drawing, not at module top: matplotlib is slow to import and its backend must be
+    chosen before pyplot is loaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def figure_data_uri(fig) -> str:
+    """PNG of a matplotlib figure as a data URI (the figure is closed)."""
+    plt = pyplot()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)

@@ -28,7 +28,7 @@ from typing import Sequence
 import numpy as np
 
 from phm.prognosis.metrics import SUMMARY_KEYS
-from phm.report.html import HtmlReport
+from phm.report.html import HtmlReport, pyplot
 
 __all__ = ["RUL_SECTIONS", "FLEET_SECTIONS", "write_unit_report", "write_rul_reports", "jsonable"]
 
@@ -117,15 +117,6 @@ def jsonable(x):
     if isinstance(x, Path):
         return str(x)
     return x
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _layout(fig, top_in: float = 0.4, bottom_in: float = 0.55, gap_in: float = 0.25) -> None:
@@ -358,7 +349,7 @@ def write_unit_report(pred, path, metrics: dict | None = None, alpha: float = 0.
     holds the posterior bands and observations); ``metrics``: its ``evaluate_unit`` dict (None:
     no truth, the metrics section says so); ``fleet_href``: link back to the fleet summary.
     """
-    plt = _pyplot()
+    plt = pyplot()
     path = Path(path)
     e = pred.extra
     rep = _Report(f"RUL report: {pred.name} ({e['filter'].upper()})")
@@ -517,7 +508,7 @@ def write_rul_reports(predictions, output_dir, filter_name: str, fleet: dict, se
     box, e.g. when the depth estimates are truth plus noise). Returns {"html", "json" (the
     fleet files), "units": [{"name", "html", "json"}], "summary", "fleet"}.
     """
-    plt = _pyplot()
+    plt = pyplot()
     preds = list(predictions)
     out = Path(output_dir)
     (out / "units").mkdir(parents=True, exist_ok=True)

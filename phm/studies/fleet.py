@@ -384,7 +384,7 @@ class FleetObservations:
             rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(7,)))
             table["depth_estimate_m"] = table["truth_depth_m"] + sigma * rng.standard_normal(len(table))
             source = "truth_plus_noise"
-            notes.insert(0, f"NO DEPTH MODEL GIVEN (--depth-model): the 'estimates' are the label truth depths plus "
+            notes.insert(0, f"NO DEPTH MODEL GIVEN: the 'estimates' are the label truth depths plus "
                             f"Gaussian noise of {sigma * 1e3:.3f} mm, not diagnostic estimates from the recordings; "
                             "the RUL numbers show the prognostics alone, not the whole chain")
         # the label critical_depth_m is the tooth's ligament depth, where simulate_life fails a unit
