@@ -122,10 +122,12 @@ def test_no_module_uses_another_modules_private_names():
     assert not bad, "\n".join(bad)
 
 
-@pytest.mark.parametrize("package", ["phm.features", "phm.diagnosis", "phm.prognosis"])
+@pytest.mark.parametrize("package", ["phm.data.format", "phm.data.manifest", "phm.features", "phm.diagnosis",
+                                     "phm.prognosis"])
 def test_the_bench_data_rooms_load_no_simulator_physics(package):
-    """Imported on their own, features and diagnosis load nothing of the simulator but its
-    version, and prognosis nothing but the growth law (and what it is built on)."""
+    """Imported on their own, the data format, features and diagnosis load nothing of the
+    simulator but its version (they work on bench data), and prognosis nothing but the growth
+    law (and what it is built on)."""
     code = f"import sys, {package}; print(' '.join(m for m in sys.modules if m.split('.')[0] == 'simulator'))"
     loaded = set(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                                 cwd=ROOT).stdout.split())

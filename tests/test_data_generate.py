@@ -403,8 +403,3 @@ def test_killed_generation_resumes_to_the_same_bytes(tiny_recipe, serial_run, tm
     assert verify_dataset(out)["ok"]
 
 
-def test_format_side_does_not_import_the_simulator():
-    code = ("import sys, phm.data, phm.data.format, phm.data.manifest; "
-            "assert not [m for m in sys.modules if m.startswith('simulator')], 'simulator imported'")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
-    assert out.returncode == 0, out.stderr

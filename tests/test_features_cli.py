@@ -229,9 +229,12 @@ def test_end_to_end_train_and_evaluate(dataset_dir, tmp_path):
 
 
 def test_test_bench_recordings_without_simulator_labels(tmp_path):
-    """Float channels written by a test bench (no counts, no truth), a run-to-failure style
-    ``unit`` label and only ``cracked``: the table gets unit_id, label_unit_id and depth 0."""
+    """Float channels written by a test bench (no counts, no truth), its gear train, a
+    run-to-failure style ``unit`` label and only ``cracked``: the table gets unit_id,
+    label_unit_id and the labels as written (no depth is made up). Without the gear train the
+    features refuse the recording, saying what to add."""
     from phm.data import Channel, Recording, write_recording
+    from phm.data.gear_train import GearTrain
 
     fs, n = 8000.0, 4000
     t = np.arange(n) / fs
@@ -243,12 +246,18 @@ def test_test_bench_recordings_without_simulator_labels(tmp_path):
         for k, ph in enumerate(("ia", "ib", "ic")):
             chans[ph] = 2.0 * np.cos(4 * theta + np.pi / 2 - 2 * np.pi * k / 3) + 0.01 * rng.standard_normal(n)
         units = {"motor_angle": "rad", "motor_speed": "rad/s", "ia": "A", "ib": "A", "ic": "A"}
-        rec = Recording({k: Channel(k, units[k], fs, v) for k, v in chans.items()}, conditions={"speed_rpm": 480.0},
-                        labels={"cracked": False, "unit": 3}, recording_id=f"bench-{i}")
-        write_recording(rec, tmp_path / f"bench-{i}.mcap")
-    rebuild_manifest(tmp_path)
-    table = D.dataset_features(tmp_path, progress=False, channels=("motor_speed_rad_s", "iq_a"))
+        for folder, gear_train in (("with", GearTrain.ema().to_metadata()), ("without", {})):
+            rec = Recording({k: Channel(k, units[k], fs, v) for k, v in chans.items()},
+                            conditions={"speed_rpm": 480.0}, labels={"cracked": False, "unit": 3},
+                            recording_id=f"bench-{i}", gear_train=gear_train)
+            (tmp_path / folder).mkdir(exist_ok=True)
+            write_recording(rec, tmp_path / folder / f"bench-{i}.mcap")
+    for folder in ("with", "without"):
+        rebuild_manifest(tmp_path / folder)
+    with pytest.raises(ValueError, match="no gear train.*sun_teeth"):
+        D.dataset_features(tmp_path / "without", progress=False)
+    table = D.dataset_features(tmp_path / "with", progress=False, channels=("motor_speed_rad_s", "iq_a"))
     assert list(table["recording_id"]) == ["bench-0", "bench-1"]
-    assert (table["label_crack_depth_m"] == 0.0).all() and (table["unit_id"] == 3).all()
+    assert "label_crack_depth_m" not in table and not table["label_cracked"].any() and (table["unit_id"] == 3).all()
     assert (table["label_unit_id"] == 3).all() and (table["cond_speed_rpm"] == 480.0).all()
     np.testing.assert_allclose(table["iq_a__mean__a"], 2.0, rtol=0.02)  # i_q from the Park transform

@@ -20,96 +20,51 @@ missing recording file, named with the reason).
 from __future__ import annotations
 
 import argparse
-import json
-import time
-from pathlib import Path
 
-from phm.cli.common import fraction, non_negative_float, positive_float, positive_int
-from phm.diagnosis import held_out_conditions
-from phm.features import GearTrain, feature_columns
-from phm.features import dataset as D
-from phm.features.aggregate import average_rows, load_gate
+from phm.cli.common import emit, fraction, non_negative_float, positive_float, positive_int
+from phm.features import GearTrain
+from phm.studies.features import feature_table_job
 
 __all__ = ["add_features_commands"]
 
 
 def _cmd_features(args) -> int:
-    t0 = time.perf_counter()
-    src = Path(args.dataset)
-    if not src.is_dir():
-        raise ValueError(f"DATASET: {args.dataset} is not a dataset folder (a folder with manifest.jsonl)")
-    out = Path(args.output)
-    if out.suffix not in (".parquet", ".csv"):
-        raise ValueError(f"-o: {args.output} must end in .parquet or .csv")
-    if args.overlap and args.window is None:
-        raise ValueError("--overlap needs --window (without it each recording is one window)")
-    if (args.held_out is None) != (args.side is None):
-        raise ValueError("--held-out and --side go together (--held-out COLUMN=V1,V2 --side train|test)")
     gear = {"auto": None, "ema": GearTrain.ema(), "thesis": GearTrain.thesis()}[args.gear]
-    progress = False if args.no_progress else None
-    params = {k: tuple(v) for k, v in (("channels", args.channels), ("families", args.families)) if v}
-    table, run = D.feature_table(src, gear=gear, window_s=args.window, overlap=args.overlap, progress=progress,
-                                 cache=not args.no_cache, **params)
-    if not len(table):
-        raise ValueError(f"DATASET: {args.dataset} gives no feature rows (no recordings, or all shorter than "
-                         f"--window {args.window})")
-    if args.held_out is not None:
-        column, values = args.held_out
-        column = column if column in table else f"cond_{column}"
-        train, test = held_out_conditions(table, column, values)
-        table = (train if args.side == "train" else test).reset_index(drop=True)
-    n_before = len(table)
-    if args.min_load_a is not None:
-        table = load_gate(table, args.min_load_a)
-    n_gated = len(table)
-    n_recordings = int(table["recording_id"].nunique())
-    if args.average_by is not None:
-        table = average_rows(table, args.average_by, args.average_n)
-    elif args.average_n is not None:
-        raise ValueError("--average-n needs --average-by")
-    if not len(table):
-        raise ValueError(f"DATASET: no row is left after the load gate ({n_before} rows, |mean i_q| >= "
-                         f"{args.min_load_a} A: {n_gated}) and the averaging")
-    path = D.write_feature_table(table, out)
-    feats = feature_columns(table)
-    seconds = time.perf_counter() - t0
-    recorded = run.get("recorded_seconds")
-    summary = {"rows": int(len(table)), "recordings": n_recordings, "features": len(feats),
-               "output": str(path), "seconds": seconds, "dataset": str(src), "recorded_seconds": recorded,
-               "window_s": args.window, "overlap": args.overlap, "gear": run.get("gear"),
-               "cached": bool(run.get("cached")), "cache": run.get("cache"),
-               "held_out": None if args.held_out is None else {"column": column, "values": values, "side": args.side},
-               "rows_before_gate": n_before, "rows_after_gate": n_gated, "min_load_a": args.min_load_a,
-               "average_by": args.average_by, "average_n": args.average_n}
+    table, summary = feature_table_job(
+        args.dataset, args.output, window_s=args.window, overlap=args.overlap, gear=gear, channels=args.channels,
+        families=args.families, held_out=args.held_out, side=args.side, min_load_a=args.min_load_a,
+        average_by=args.average_by, average_n=args.average_n, cache=not args.no_cache,
+        progress=False if args.no_progress else None)
+    s, recorded = summary, summary["recorded_seconds"]
     labels = [c for c in table.columns if c.startswith("label_") and not c.startswith("label_truth_")]
-    g = run.get("gear") or {}
+    g = s["gear"] or {}
     rows_what = "one per recording" if args.window is None else f"windows of {args.window:g} s"
     if args.average_by is not None:
         rows_what = f"averages of {rows_what.replace('one per recording', 'recordings')}"
-    if run.get("cached"):
-        how = f"read from the cache {run['cache']}"
+    if s["cached"]:
+        how = f"read from the cache {s['cache']}"
     else:
-        rate = f", {recorded / run['seconds']:.0f} recorded s per wall s" if recorded and run.get("seconds") else ""
-        how = f"computed{rate}" + (f"; cached in {run['cache']}" if run.get("cache") else "")
-    side = "" if args.held_out is None else (f", {args.side} side of the held-out split {column} in "
-                                             f"{','.join(values)}")
-    lines = [f"Features of {src}: {summary['rows']} rows ({rows_what}{side}) from {n_recordings} recordings, "
-             f"{len(feats)} feature columns -> {path}",
-             f"  {seconds:.1f} s ({how})",
-             *([f"  load gate |mean i_q| >= {args.min_load_a} A: {n_gated} of {n_before} rows kept"]
+        rate = (f", {recorded / s['compute_seconds']:.0f} recorded s per wall s"
+                if recorded and s["compute_seconds"] else "")
+        how = f"computed{rate}" + (f"; cached in {s['cache']}" if s["cache"] else "")
+    held = s["held_out"]
+    side = "" if held is None else f", {held['side']} side of the held-out split {held['column']} in " \
+                                   f"{','.join(held['values'])}"
+    lines = [f"Features of {s['dataset']}: {s['rows']} rows ({rows_what}{side}) from {s['recordings']} recordings, "
+             f"{s['features']} feature columns -> {s['output']}",
+             f"  {s['seconds']:.1f} s ({how})",
+             *([f"  load gate |mean i_q| >= {args.min_load_a} A: {s['rows_after_gate']} of {s['rows_before_gate']} "
+                f"rows kept"]
                if args.min_load_a is not None else []),
              *([f"  averaged by {','.join(args.average_by)}"
                 f"{'' if args.average_n is None else f' in chunks of {args.average_n}'}: {len(table)} rows"]
                if args.average_by is not None else []),
              f"  gear {g.get('sun_teeth')}/{g.get('planet_teeth')}/{g.get('ring_teeth')}, {g.get('n_planets')} planets "
-             f"({run.get('gear_source', 'given')})",
+             f"({s['gear_source']})",
              f"  labels: {', '.join(labels) if labels else 'none'}"]
     if "label_crack_depth_m" not in table:
         lines.append("  warning: no label_crack_depth_m (the recordings carry no crack label): phm train cannot use it")
-    if args.json:
-        print(json.dumps(summary, indent=2, allow_nan=True))
-    else:
-        print("\n".join(lines))
+    emit(summary, args.json, lines)
     return 0
 
 
@@ -163,5 +118,5 @@ def add_features_commands(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--no-cache", action="store_true", help="neither read nor write DATASET/features/")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=_cmd_features)
+    p.set_defaults(func=_cmd_features, option_names={"window_s": "--window", "dataset": "DATASET", "output": "-o"})
     return p
