@@ -30,7 +30,6 @@ import json
 import math
 import re
 import time
-import tomllib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
@@ -49,7 +48,7 @@ from phm.data.format import (
 )
 from phm.data.gear_train import GearTrain
 from phm.data.manifest import DATASET_NAME, MANIFEST_NAME, entry_from_info, write_manifest
-from phm.data.spec import SpecContext
+from phm.data.spec import SpecContext, read_toml
 from simulator.version import package_version
 
 __all__ = ["import_recordings", "load_import_spec", "import_spec_from_dict", "ImportSpec", "ChannelSpec",
@@ -141,16 +140,7 @@ class ImportSpec:
 def load_import_spec(path) -> ImportSpec:
     """Read and validate an import spec TOML file (ValueError naming the file and key)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ValueError(f"spec {path}: file not found") from None
-    except OSError as exc:
-        raise ValueError(f"spec {path}: cannot read it ({exc.strerror or exc})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"spec {path}: not valid TOML ({exc})") from None
+    text, data = read_toml(path, "import spec")
     return import_spec_from_dict(data, f"spec {path}", source_text=text)
 
 

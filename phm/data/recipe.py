@@ -27,14 +27,12 @@ from __future__ import annotations
 
 import hashlib
 import itertools
-import tomllib
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from phm.data.spec import SpecContext
+from phm.data.spec import SpecContext, read_toml
 from simulator.missions import MISSIONS, mission
 from simulator.params import PRESETS
 from simulator.params import preset as preset_parameters
@@ -292,17 +290,7 @@ _TOP = ("name", "description", "seed", "preset", "mode", "runs", "repeats", "rec
 
 def load_recipe(path) -> Recipe:
     """Read and validate a recipe TOML file (ValueError naming the file and key on any problem)."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ValueError(f"{path}: recipe file not found") from None
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read the recipe ({exc.strerror or exc})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML ({exc})") from None
+    text, data = read_toml(path, "recipe")
     return recipe_from_dict(data, str(path), source_text=text)
 
 

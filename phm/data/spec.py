@@ -4,9 +4,35 @@ and the dotted key, the value and the rule."""
 from __future__ import annotations
 
 import math
+import tomllib
+from pathlib import Path
 from typing import Any
 
-__all__ = ["SpecContext", "REQUIRED"]
+__all__ = ["SpecContext", "REQUIRED", "read_toml"]
+
+def read_toml(path, what: str) -> tuple[str, dict[str, Any]]:
+    """(text, table) of the TOML file ``path``; ``what`` names it in the errors ("recipe",
+    "import spec"): a ValueError naming the file for a missing or unreadable file, text that is
+    not UTF-8 (with the byte offset) or is not valid TOML."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise ValueError(f"{path}: {what} file not found") from None
+    except IsADirectoryError:
+        raise ValueError(f"{path}: is a directory, not a {what} file") from None
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: the {what} is not UTF-8 text (byte {exc.start}: {raw[exc.start:exc.start + 1]!r})"
+                         ) from None
+    try:
+        return text, tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML ({exc})") from None
+
 
 #: The default of a key that must be given.
 REQUIRED = object()

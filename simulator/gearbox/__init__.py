@@ -65,7 +65,7 @@ single and batch runs) and ``kernels`` (the numba-compiled kernels and their par
 layout, also driven by ``simulator.ema``); this package re-exports ``model``'s public names.
 """
 
-from simulator.gearbox import kernels
+from simulator.gearbox import kernels, model
 from simulator.gearbox.model import (
     CHANNELS,
     DECIMATION,
@@ -90,27 +90,4 @@ from simulator.gearbox.model import (
     start_time_s,
 )
 
-__all__ = [
-    "kernels",
-    "FULL",
-    "QUASI_STATIC",
-    "FIDELITIES",
-    "DECIMATION",
-    "QS_DECIMATION",
-    "TABLE_NODES_PER_CYCLE",
-    "OMEGA_DT",
-    "QS_OMEGA_DT",
-    "CHANNELS",
-    "n_channels",
-    "planet_channels",
-    "decimation_filter",
-    "block_decimation_filter",
-    "fir_decimate",
-    "decimate_samples",
-    "GearboxCase",
-    "GearboxResult",
-    "GearboxModel",
-    "start_time_s",
-    "simulate_gearbox",
-    "simulate_gearbox_batch",
-]
+__all__ = ["kernels", *model.__all__]
