@@ -9,6 +9,7 @@ from typing import Callable
 
 from phm.data.generate import generate
 from phm.diagnosis import TrainedModel, evaluate, held_out_conditions, split_by_group, train
+from phm.diagnosis.models import MODEL_SUFFIX
 from phm.features.dataset import dataset_features, read_feature_table, write_feature_table
 from phm.report.evaluation import write_evaluation_report
 from phm.report.html import HtmlReport
@@ -66,14 +67,17 @@ def features_step(step, inputs, out: Path) -> dict:
     return {"table": str(path), "rows": len(table), "recordings": int(table["recording_id"].nunique())}
 
 
-@register_step("rul", {"source", "filter", "units", "seed", "measurement_sigma_m", "particles", "observe_every"},
+@register_step("rul", {"source", "filter", "units", "seed", "measurement_sigma_m", "particles", "observe_every",
+                       "trust_model_file"},
                input_keys={"input", "depth_model"})
 def rul_step(step, inputs, out: Path) -> dict:
     """Run-to-failure units — simulated lives (``source = "simulate"``) or the run-to-failure
     dataset of an ``input`` generate step, with depth estimates from a ``depth_model`` train
-    step — through the NASGRO-based filter, the prognostic metrics and the RUL reports."""
+    step — through the NASGRO-based filter, the prognostic metrics and the RUL reports
+    (``trust_model_file = true``: the depth model may be an old pickle file, see ``evaluate``)."""
     s = step.settings
-    kw = {k: s[k] for k in ("units", "seed", "measurement_sigma_m", "particles", "observe_every") if k in s}
+    kw = {k: s[k] for k in ("units", "seed", "measurement_sigma_m", "particles", "observe_every", "trust_model_file")
+          if k in s}
     if "depth_model" in inputs:
         kw["depth_model"] = inputs["depth_model"]["model"]
     source = inputs["input"]["dataset"] if "input" in inputs else s.get("source", "simulate")
@@ -123,16 +127,22 @@ def train_step(step, inputs, out: Path) -> dict:
     table = _table(src.get("train_table", src.get("table")))
     model = train(table, s.get("task", "detection"), s.get("model"), target_false_alarm_rate=s.get(
         "target_false_alarm_rate", 0.01))
-    path = model.save(out / "model.joblib")
+    path = model.save(out / f"model{MODEL_SUFFIX}")
     return {"model": str(path), "test_table": src.get("test_table", src.get("table"))}
 
 
-@register_step("evaluate", {"table"}, input_keys={"input"})
+@register_step("evaluate", {"table", "trust_model_file"}, input_keys={"input"}, file_keys={"model"})
 def evaluate_step(step, inputs, out: Path) -> dict:
-    """Evaluate the input model on its held-out table (or ``table``) and write the report."""
-    src = inputs["input"]
-    model = TrainedModel.load(src["model"])
-    result = evaluate(model, _table(step.settings.get("table", src["test_table"])))
+    """Evaluate the input train step's model on its held-out table, or a ``model`` file on a
+    ``table``, and write the report. ``trust_model_file = true`` loads a model file in the old
+    pickle format, which runs any code it holds: only for a file whose origin you trust."""
+    s, src = step.settings, inputs.get("input", {})
+    model_file, table = step.files.get("model", src.get("model")), s.get("table", src.get("test_table"))
+    if ("model" in step.files) == ("input" in inputs) or model_file is None or table is None:
+        raise ValueError(f"step {step.name!r}: needs either 'input' (a train step) or 'model' (a model file) with "
+                         "'table' (a feature table)")
+    model = TrainedModel.load(model_file, trust_model_file=s.get("trust_model_file", False))
+    result = evaluate(model, _table(table))
     paths = write_evaluation_report(result, model, out / "evaluation.html")
     return {"evaluation_report": str(paths["html"]), "evaluation_json": str(paths["json"]), **{
         k: v for k, v in result.to_dict().items() if k in ("roc_auc", "false_alarm_rate", "detection_rate",

@@ -29,7 +29,7 @@ def _cmd_train(args) -> int:
 
 
 def _cmd_evaluate(args) -> int:
-    model = TrainedModel.load(args.model)
+    model = TrainedModel.load(args.model, trust_model_file=args.trust_model_file)
     result = evaluate(model, table_or_dataset(args.features))
     summary = result.to_dict()
     if args.report:
@@ -66,7 +66,10 @@ def add_diagnosis_commands(sub) -> None:
     v.add_argument("model", metavar="MODEL")
     v.add_argument("features", metavar="DATASET_OR_FEATURES", help="feature table (.parquet/.csv) or dataset folder")
     v.add_argument("--report", default=None, metavar="FILE.html", help="HTML report (+ .json beside it)")
+    v.add_argument("--trust-model-file", action="store_true",
+                   help="load MODEL even if it is a pickle (joblib) file of the old format: loading a pickle runs "
+                        "any code it holds, so only for a file whose origin you trust (docs/user-guide.md)")
     v.add_argument("--json", action="store_true")
-    v.set_defaults(func=_cmd_evaluate)
+    v.set_defaults(func=_cmd_evaluate, option_names={"path": "MODEL"})
 
 

@@ -3,7 +3,7 @@ reference (the study itself is ``phm.studies.rul.run_rul``).
 
     phm rul SOURCE --filter {pf,ukf,oracle} --output DIR [--units N] [--seed S]
             [--measurement-sigma M] [--depth-model MODEL] [--particles N]
-            [--observe-every FLIGHTS] [--average-inspections] [--json]
+            [--observe-every FLIGHTS] [--average-inspections] [--trust-model-file] [--json]
 
 Prints a readable summary, or one JSON object with ``--json`` (``run_rul``'s summary).
 Exit codes: 0 ok, 1 failure, 2 bad input (naming the option).
@@ -49,7 +49,7 @@ def summary_lines(s: dict) -> list[str]:
 def _cmd_rul(args) -> int:
     summary = run_rul(args.source, args.filter, args.output, args.units, args.seed, args.measurement_sigma,
                       args.depth_model, args.particles, args.observe_every, args.rul_samples,
-                      args.average_inspections)
+                      args.average_inspections, args.trust_model_file)
     if args.json:
         print(json.dumps(summary, indent=2, allow_nan=False))
     else:
@@ -79,6 +79,9 @@ def add_rul_commands(subparsers) -> argparse.ArgumentParser:
     r.add_argument("--depth-model", default=None, metavar="MODEL",
                    help="dataset: a depth regressor (phm train FEATURES --task depth) applied to each recording; "
                         "without it the estimates are truth + noise (the reports say so)")
+    r.add_argument("--trust-model-file", action="store_true",
+                   help="load the --depth-model even if it is a pickle (joblib) file of the old format: loading a "
+                        "pickle runs any code it holds, so only for a file whose origin you trust (docs/user-guide.md)")
     r.add_argument("--particles", type=int, default=DEFAULT_PARTICLES, metavar="N",
                    help=f"particle-filter particles (default {DEFAULT_PARTICLES})")
     r.add_argument("--rul-samples", type=int, default=DEFAULT_UKF_RUL_SAMPLES, metavar="N",
@@ -90,6 +93,6 @@ def add_rul_commands(subparsers) -> argparse.ArgumentParser:
                         "windows) with the calibrated sigma of the mean")
     r.add_argument("--json", action="store_true", help="print one JSON object")
     r.set_defaults(func=_cmd_rul, option_names={"n_particles": "--particles", "measurement_sigma_m": "--measurement-sigma",
-                                                "dataset_dir": "SOURCE", "depth_model_path": "--depth-model",
+                                                "dataset_dir": "SOURCE", "depth_model_path": "--depth-model", "path": "--depth-model",
                                                 "ukf_rul_samples": "--rul-samples"})
     return r

@@ -5,12 +5,15 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+import zipfile
 from fnmatch import fnmatch
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import joblib
 import numpy as np
 import pandas as pd
+import skops.io
 from sklearn.ensemble import (HistGradientBoostingClassifier, HistGradientBoostingRegressor,
                               RandomForestClassifier, RandomForestRegressor)
 from sklearn.impute import SimpleImputer
@@ -18,13 +21,12 @@ from sklearn.linear_model import LogisticRegression, Ridge
 from sklearn.model_selection import GroupKFold
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
-import joblib
 
 from phm.errors import fail
 from simulator.version import package_version
 
 __all__ = ["TASKS", "MODELS", "TrainedModel", "feature_columns", "select_feature_columns", "targets", "make_pipeline", "train",
-           "table_hash", "severity_classes", "SEVERITY_COLUMN"]
+           "table_hash", "severity_classes", "SEVERITY_COLUMN", "MODEL_FORMAT", "MODEL_SUFFIX", "MODEL_FILE_TYPES"]
 
 TASKS = ("detection", "severity", "depth")
 MODELS = {"detection": ("logistic", "forest", "boosting"), "severity": ("logistic", "forest", "boosting"),
@@ -35,6 +37,42 @@ DEPTH_COLUMN = "label_crack_depth_m"
 #: The severity classes are the recipe's (``[[labels.severity]]``), carried by every recording
 #: as the labels ``severity`` (name) and ``severity_index`` (0, 1, ...): never redefined here.
 SEVERITY_COLUMN, SEVERITY_NAME_COLUMN = "label_severity_index", "label_severity"
+
+#: A model file is a skops archive (a zip of JSON and ``.npy`` arrays, read without unpickling)
+#: of ``{"format": MODEL_FORMAT, "metadata": ..., "pipeline": Pipeline}``; named ``*.skops``.
+MODEL_FORMAT, MODEL_SUFFIX = "ema-phm-model-2", ".skops"
+#: The format before: a joblib pickle of the same dict. Unpickling runs whatever code the file
+#: holds, so such a file is loaded only when the caller trusts it explicitly.
+PICKLE_FORMAT = "ema-phm-model-1"
+#: Every type a model file may hold: the Pipelines of ``make_pipeline`` (imputer, scaler, the
+#: estimators and the parts they are built of), numpy arrays, scalars, dtypes and random
+#: generators, and the containers of the metadata. A file naming any other type is refused
+#: before anything in it is built.
+MODEL_FILE_TYPES = frozenset({
+    "builtins.dict", "builtins.list", "builtins.str", "builtins.tuple",
+    "numpy.dtype", "numpy.ndarray", "numpy.float64", "numpy.int64", "numpy.uint64",
+    "numpy.random._generator.Generator",
+    "sklearn.pipeline.Pipeline", "sklearn.impute._base.SimpleImputer", "sklearn.preprocessing._data.StandardScaler",
+    "sklearn.preprocessing._label.LabelEncoder",
+    "sklearn.linear_model._logistic.LogisticRegression", "sklearn.linear_model._ridge.Ridge",
+    "sklearn.ensemble._forest.RandomForestClassifier", "sklearn.ensemble._forest.RandomForestRegressor",
+    "sklearn.tree._classes.DecisionTreeClassifier", "sklearn.tree._classes.DecisionTreeRegressor",
+    "sklearn.tree._tree.Tree",
+    "sklearn.ensemble._hist_gradient_boosting.gradient_boosting.HistGradientBoostingClassifier",
+    "sklearn.ensemble._hist_gradient_boosting.gradient_boosting.HistGradientBoostingRegressor",
+    "sklearn.ensemble._hist_gradient_boosting.binning._BinMapper",
+    "sklearn.ensemble._hist_gradient_boosting.predictor.TreePredictor",
+    "sklearn._loss.loss.HalfBinomialLoss", "sklearn._loss.loss.HalfMultinomialLoss",
+    "sklearn._loss.loss.HalfSquaredError", "sklearn._loss._loss.CyHalfBinomialLoss",
+    "sklearn._loss._loss.CyHalfMultinomialLoss", "sklearn._loss._loss.CyHalfSquaredError",
+    "sklearn._loss.link.Interval", "sklearn._loss.link.IdentityLink", "sklearn._loss.link.LogitLink",
+    "sklearn._loss.link.MultinomialLogit",
+})
+_ZIP_MAGIC = b"PK\x03\x04"
+#: How pickle and joblib streams begin: pickle protocol >= 2, joblib's zlib, gzip, bz2, xz,
+#: lzma and lz4 compressors, and joblib's old zlib container.
+_PICKLE_MAGICS = (b"\x80", b"\x78", b"\x1f\x8b", b"BZh", b"\xfd7zXZ", b"\x5d\x00\x00", b"\x04\x22\x4d\x18",
+                  b"ZF")
 
 
 def feature_columns(table: pd.DataFrame) -> list[str]:
@@ -157,27 +195,103 @@ class TrainedModel:
         return d
 
     def save(self, path: str | Path) -> Path:
-        """joblib file (the Pipeline and metadata) plus a readable ``.json`` sidecar."""
+        """The model file (a skops archive of the Pipeline and the metadata, by convention
+        ``*.skops``) plus a readable ``.json`` sidecar of the metadata, each written atomically."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
+        meta = self.metadata()
         tmp = path.with_name(path.name + ".tmp")
-        joblib.dump({"format": "ema-phm-model-1", "metadata": self.metadata(), "pipeline": self.pipeline}, tmp)
+        skops.io.dump({"format": MODEL_FORMAT, "metadata": meta, "pipeline": self.pipeline}, tmp,
+                      compression=zipfile.ZIP_DEFLATED)
         tmp.replace(path)
-        path.with_suffix(path.suffix + ".json").write_text(json.dumps(self.metadata(), indent=2, default=str))
+        sidecar = path.with_name(path.name + ".json")
+        tmp = sidecar.with_name(sidecar.name + ".tmp")
+        tmp.write_text(json.dumps({"format": MODEL_FORMAT, **meta}, indent=2, default=str))
+        tmp.replace(sidecar)
         return path
 
     @classmethod
-    def load(cls, path: str | Path) -> "TrainedModel":
-        try:
-            blob = joblib.load(path)
-        except Exception as exc:
-            raise ValueError(f"model: {path} is not a readable model file ({exc})") from None
-        if not isinstance(blob, dict) or blob.get("format") != "ema-phm-model-1":
-            raise ValueError(f"model: {path} is not an ema-phm model (format tag missing)")
-        meta = dict(blob["metadata"])
+    def load(cls, path: str | Path, trust_model_file: bool = False) -> "TrainedModel":
+        """A model file written by ``save``: a skops archive whose types are all in
+        ``MODEL_FILE_TYPES``, checked before anything in it is built, so loading runs no code
+        from the file. A pickle (joblib) model file of the format before is refused, since
+        unpickling runs whatever code it holds, unless ``trust_model_file`` is true: only for a
+        file whose origin you trust. The format is told from the file's first bytes."""
+        if not isinstance(trust_model_file, bool):
+            fail("TrainedModel.load.trust_model_file", trust_model_file, "must be true or false")
+        path = Path(path)
+        kind = _model_file_kind(path)
+        if kind == "skops":
+            return cls._from_blob(path, _read_skops(path), MODEL_FORMAT)
+        if kind == "pickle" and not trust_model_file:
+            fail("TrainedModel.load.trust_model_file", False,
+                 f"must be true to load {str(path)!r}: it is a pickle (joblib) model file, the format before "
+                 f"{MODEL_FORMAT}, and loading a pickle runs any code it holds. Set it only for a file whose origin "
+                 f"you trust, or train the model again (model files are now skops archives, which run no code)")
+        if kind == "pickle":
+            return cls._from_blob(path, _read_pickle(path), PICKLE_FORMAT)
+        fail("TrainedModel.load.path", str(path), "is not a readable model file: neither a skops archive (zip) nor "
+                                                  "a pickle")
+
+    @classmethod
+    def _from_blob(cls, path: Path, blob, tag: str) -> "TrainedModel":
+        if not isinstance(blob, dict) or blob.get("format") != tag or not isinstance(blob.get("pipeline"), Pipeline):
+            fail("TrainedModel.load.path", str(path), f"is not an ema-phm model (format tag {tag!r} and a "
+                                                      "scikit-learn Pipeline expected)")
+        meta = dict(blob.get("metadata") or {})
         meta["severity_classes"] = tuple(meta.pop("severity_classes", ()))
         meta.pop("severity_bands_m", None)  # files written before the classes came from the recipe
-        return cls(pipeline=blob["pipeline"], **meta)
+        try:
+            return cls(pipeline=blob["pipeline"], **meta)
+        except TypeError as exc:
+            fail("TrainedModel.load.path", str(path), f"has metadata that does not fit a TrainedModel ({exc})")
+
+
+def _model_file_kind(path: Path) -> str:
+    """'skops', 'pickle' or 'unknown', from the file's first bytes (nothing is unpickled)."""
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(8)
+    except OSError as exc:
+        fail("TrainedModel.load.path", str(path), f"is not a readable model file ({exc.strerror or exc})")
+    if head.startswith(_ZIP_MAGIC):
+        return "skops"
+    return "pickle" if head.startswith(_PICKLE_MAGICS) else "unknown"
+
+
+def _schema_types(node) -> set[str]:
+    """Every ``module.class`` a skops schema names, at any depth."""
+    if isinstance(node, list):
+        return set().union(*map(_schema_types, node))
+    if not isinstance(node, dict):
+        return set()
+    own = {f"{node.get('__module__')}.{node['__class__']}"} if "__class__" in node else set()
+    return own.union(*map(_schema_types, node.values()))
+
+
+def _read_skops(path: Path):
+    """The archive's object, after checking that it names no type outside ``MODEL_FILE_TYPES``."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            schema = json.loads(archive.read("schema.json"))
+    except (zipfile.BadZipFile, KeyError, ValueError) as exc:
+        fail("TrainedModel.load.path", str(path), f"is not a readable model file (not a skops archive: {exc})")
+    untrusted = sorted(_schema_types(schema) - MODEL_FILE_TYPES)
+    if untrusted:
+        fail("TrainedModel.load.path", str(path), f"names type(s) a model file may not hold: {untrusted}; refused "
+                                                  "before anything in it was built (allowed: "
+                                                  "phm.diagnosis.models.MODEL_FILE_TYPES)")
+    try:
+        return skops.io.load(path, trusted=sorted(MODEL_FILE_TYPES))
+    except Exception as exc:  # noqa: BLE001 - a corrupt archive fails in many ways; each is a bad file
+        fail("TrainedModel.load.path", str(path), f"is not a readable model file ({type(exc).__name__}: {exc})")
+
+
+def _read_pickle(path: Path):
+    try:
+        return joblib.load(path)
+    except Exception as exc:  # noqa: BLE001 - unpickling fails in many ways; each is a bad file
+        fail("TrainedModel.load.path", str(path), f"is not a readable model file ({type(exc).__name__}: {exc})")
 
 
 def _groups(table: pd.DataFrame, group_col: str) -> np.ndarray:

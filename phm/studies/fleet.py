@@ -326,7 +326,8 @@ class FleetObservations:
     @classmethod
     def from_dataset(cls, dataset_dir, depth_model_path=None,
                      measurement_sigma_m: float = DEFAULT_MEASUREMENT_SIGMA_M, seed: int = 0,
-                     units: int | None = None, progress: bool = False) -> "FleetObservations":
+                     units: int | None = None, progress: bool = False,
+                     trust_model_file: bool = False) -> "FleetObservations":
         """Observations from a run-to-failure dataset folder (labels ``unit``, ``flights``,
         ``cycles``, ``crack_depth_m``, ``failure_flights``; docs/dataset-format.md).
 
@@ -335,6 +336,7 @@ class FleetObservations:
         ``GearTrain``) are scored and averaged per recording; the model must have been trained
         on features made the same way (its feature names are checked). None: truth + N(0, ``measurement_sigma_m``^2),
         flagged as ``depth_source = "truth_plus_noise"``. ``units``: only the first N units.
+        ``trust_model_file``: load a depth model in the old pickle format (``TrainedModel.load``).
         """
         d = Path(dataset_dir)
         if not d.is_dir():
@@ -371,7 +373,7 @@ class FleetObservations:
         table = pd.DataFrame(rows)
         sigma = None
         if depth_model_path is not None:
-            est = _depth_model_estimates(ds, entries, depth_model_path)
+            est = _depth_model_estimates(ds, entries, depth_model_path, trust_model_file)
             table["depth_estimate_m"] = table["recording_id"].map(est).astype(float)
             bad = table["depth_estimate_m"].isna()
             if bad.any():
@@ -430,13 +432,13 @@ def _dataset_scenario(d: Path):
     return LifeScenario(**kw), notes
 
 
-def _depth_model_estimates(ds, entries, model_path) -> dict[str, float]:
+def _depth_model_estimates(ds, entries, model_path, trust_model_file: bool) -> dict[str, float]:
     """recording_id -> mean predicted depth over the recording's feature windows."""
     p = Path(model_path)
     if not p.is_file():
         fail("FleetObservations.from_dataset.depth_model_path", str(model_path),
              "does not exist (train a depth regressor on a feature table first)")
-    model = TrainedModel.load(p)
+    model = TrainedModel.load(p, trust_model_file=trust_model_file)
     if model.task != "depth":
         fail("FleetObservations.from_dataset.depth_model_path", str(model_path),
              f"is a {model.task!r} model; a 'depth' regressor is needed")

@@ -58,13 +58,15 @@ def _check_float(option: str, value, lo: float, hi: float, lo_open: bool = True)
 def run_rul(source: str, filter: str = "pf", output: str | Path = "out/rul", units: int | None = None,
             seed: int = 0, measurement_sigma_m: float | None = None, depth_model: str | Path | None = None,
             particles: int = DEFAULT_PARTICLES, observe_every: float | None = None,
-            ukf_rul_samples: int = DEFAULT_UKF_RUL_SAMPLES, average_inspections: bool = False) -> dict:
+            ukf_rul_samples: int = DEFAULT_UKF_RUL_SAMPLES, average_inspections: bool = False,
+            trust_model_file: bool = False) -> dict:
     """The whole ``phm rul`` job: observations, filters, metrics, reports. Returns the JSON summary.
 
     ``ParameterError`` (naming the parameter) on bad input. ``units``: simulate N units (default 6),
     or only the first N units of a dataset (default all). ``average_inspections``: one
     observation per inspection, the mean of its estimates with the sigma of the mean
-    (``FleetObservations.averaged``).
+    (``FleetObservations.averaged``). ``trust_model_file``: load a ``depth_model`` in the old
+    pickle format (``TrainedModel.load``: only for a file whose origin you trust).
     """
     t0 = time.perf_counter()
     if filter not in FILTERS:
@@ -78,6 +80,8 @@ def run_rul(source: str, filter: str = "pf", output: str | Path = "out/rul", uni
         measurement_sigma_m = _check_float("run_rul.measurement_sigma_m", measurement_sigma_m, 0.0, 1e-3)
     if observe_every is not None:
         observe_every = _check_float("run_rul.observe_every", observe_every, 1.0, 1e5, lo_open=False)
+    if trust_model_file and depth_model is None:
+        fail("run_rul.trust_model_file", trust_model_file, "applies only with a depth_model (the model file to load)")
     if output is None or str(output).strip() == "":
         fail("run_rul.output", output, "must name a directory")
     out = Path(output)
@@ -106,7 +110,8 @@ def run_rul(source: str, filter: str = "pf", output: str | Path = "out/rul", uni
             notes.append("measurement_sigma_m given: it replaces the leave-one-unit-out calibration of the depth "
                          "model's error")
         obs = FleetObservations.from_dataset(p, depth_model, DEFAULT_MEASUREMENT_SIGMA_M if measurement_sigma_m is None
-                                             else measurement_sigma_m, seed, units)
+                                             else measurement_sigma_m, seed, units,
+                                             trust_model_file=trust_model_file)
         every = None
     if average_inspections:
         obs = obs.averaged()
