@@ -116,7 +116,7 @@ def test_artifacts(run):
     assert "label_crack_depth_m" in table and any("__" in c for c in table.columns)
     from phm.diagnosis import TrainedModel
 
-    model = TrainedModel.load(out / "detector" / "model.joblib")
+    model = TrainedModel.load(out / "detector" / "model.skops")
     assert model.task == "detection" and model.feature_names
     ev = json.loads((out / "evaluation" / "evaluation.json").read_text())
     assert {"roc_auc", "false_alarm_rate", "detection_rate", "a90_95_m", "n_recordings"} <= set(ev)
