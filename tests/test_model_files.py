@@ -173,7 +173,7 @@ def _skops_model(tmp_path, model, pipeline) -> Path:
 
 
 @pytest.mark.parametrize("pipeline, named", [
-    (Pipeline([("call", FunctionTransformer(os.getcwd))]), "posix.getcwd"),  # a function called on use
+    (Pipeline([("call", FunctionTransformer(os.getcwd))]), f"{os.getcwd.__module__}.getcwd"),  # called on use
     (Pipeline([("model", SVC())]), "sklearn.svm._classes.SVC"),  # trusted by skops, not a model of ours
 ])
 def test_a_skops_file_naming_other_types_is_refused(tmp_path, detector, pipeline, named):
