@@ -2,8 +2,10 @@
 
 Mounted into the main parser with ``add_dataset_commands(sub)``.
 
-Exit codes: 0 ok, 1 failures (failed runs, bad files), 2 bad input (a ValueError: unreadable
-recipe, not a dataset folder, conflicting options).
+Exit codes: 0 ok, 1 failures (failed runs, runs lost with a dying worker, bad files), 2 bad
+input (a ValueError: unreadable recipe, not a dataset folder, conflicting options, an output
+folder holding another recipe's dataset without --overwrite); generate stopped by SIGINT 130,
+by SIGTERM 143 (what is complete is kept; a rerun resumes).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import sys
 from pathlib import Path
 
 from phm.cli.common import emit, positive_int
-from phm.data.generate import GenerationError, generate
+from phm.data.generate import ForeignDataset, GenerationError, GenerationInterrupted, generate
 from phm.data.importer import import_recordings, load_import_spec
 from phm.data.manifest import Dataset, dataset_summary, export_csv, rebuild_manifest, verify_dataset
 
@@ -37,21 +39,34 @@ def _cmd_generate(args) -> int:
         raise ValueError("--workers and --scheduler exclude each other")
     try:
         summary = generate(args.recipe, args.output, workers=args.workers, scheduler=args.scheduler,
-                           progress=not args.no_progress)
+                           overwrite=args.overwrite, progress=not args.no_progress)
     except GenerationError as exc:
         print(f"phm dataset generate: failed: {exc}", file=sys.stderr)
         return 1
-    lines = [f"Dataset '{summary['recipe']}' in {summary['output']}: {summary['recordings']} recordings "
-             f"({summary['generated']} generated, {summary['skipped']} already complete, {summary['failed']} failed) "
-             f"in {summary['seconds']:.1f} s on {summary['executor']}",
-             f"  {summary['recorded_seconds']:g} recorded seconds; manifest {summary['manifest']}"]
+    except ForeignDataset as exc:
+        raise ForeignDataset(exc.value, exc.found, exc.expected, replace="--overwrite") from None
+    except GenerationInterrupted as stop:
+        done = "" if stop.complete is None else f"; {stop.complete} of {stop.planned} recordings complete"
+        print(f"phm dataset generate: {stop}{done}; rerun the same command to resume", file=sys.stderr)
+        return stop.exit_code
+    lines = []
+    if summary["replaced"]:
+        lines.append(f"Replaced {summary['replaced']['dataset']} ({summary['replaced']['recordings_removed']} "
+                     "recordings removed)")
+    lines += [f"Dataset '{summary['recipe']}' in {summary['output']}: {summary['recordings']} recordings "
+              f"({summary['generated']} generated, {summary['skipped']} already complete, {summary['failed']} failed"
+              + (f", {len(summary['not_generated'])} not generated" if summary["not_generated"] else "")
+              + f") in {summary['seconds']:.1f} s on {summary['executor']}",
+              f"  {summary['recorded_seconds']:g} recorded seconds; manifest {summary['manifest']}"]
     for f in summary["failures"]:
         lines.append(f"  FAILED run {f['index']} ({f['path']}): {f['error']}")
         lines.append(f"    parameters: {json.dumps(f['params'])}")
-    if summary["failures"]:
-        lines.append("  rerun the same command to retry the failed runs (complete files are kept)")
+    for f in summary["not_generated"]:
+        lines.append(f"  not generated: run {f['index']} ({f['path']}): {f['reason']}")
+    if summary["failures"] or summary["not_generated"]:
+        lines.append("  rerun the same command to retry the missing runs (complete files are kept)")
     emit(summary, args.json, lines)
-    return 1 if summary["failed"] else 0
+    return 1 if summary["failed"] or summary["not_generated"] else 0
 
 
 def _cmd_info(args) -> int:
@@ -170,9 +185,12 @@ def add_dataset_commands(subparsers) -> argparse.ArgumentParser:
                        help="local worker processes (default: one per CPU; 1 runs in this process)")
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="run on an existing Dask cluster, e.g. tcp://10.0.0.5:8786")
+    g.add_argument("--overwrite", action="store_true",
+                   help="replace the dataset of another recipe (or an older version of this one) in the output "
+                        "folder; a folder of this recipe is always resumed")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     g.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
-    g.set_defaults(func=_cmd_generate)
+    g.set_defaults(func=_cmd_generate, option_names={"out_dir": "--output"})
     _add_import_command(sub)
 
     for name, what, func in (("info", "what a dataset holds: counts, channels, labels, conditions", _cmd_info),

@@ -11,27 +11,47 @@ Resume: a recording whose file exists, passes the structural and CRC checks, and
 Leftover ``*.tmp`` files are removed first. A failed run (an exception, a non-finite value) is
 reported with its parameters and does not stop the others; the manifest, written atomically
 at the end, lists the complete recordings.
+
+A folder belongs to one recipe: ``dataset.json`` (written when a generation starts, and again
+at its end) records the recipe's name and SHA-256, and a folder made by another recipe (or
+another version of this one) is refused unless ``overwrite=True``, which first removes that
+dataset: the recordings its manifest lists or whose provenance names its recipe, the
+manifest, ``dataset.json``, ``recipe.toml`` and the feature cache. Nothing else is touched.
+
+Lifecycle of the local pool: each worker dies with the process that started it (on Linux
+``prctl(PR_SET_PDEATHSIG, SIGKILL)``, elsewhere a thread watching the parent pid), ignores
+SIGINT (Ctrl-C reaches the whole process group; the parent stops the pool) and keeps the
+default SIGTERM. While generating, SIGINT and SIGTERM in the calling process (main thread
+only) raise :class:`GenerationInterrupted`: the pool's workers are terminated, the ``*.tmp``
+files removed, the manifest of the complete recordings and ``dataset.json`` (``complete:
+false``) written, and the previous handlers restored; a rerun resumes. A worker that dies
+(``kill -9``, the OOM killer) breaks the pool: the recordings it left unfinished are retried
+once in a fresh pool, and if a worker dies again they are left for the resume and reported as
+``not_generated`` (reason ``worker died (signal 9, SIGKILL)``), never as failed parameters.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import dataclasses
 import functools
 import hashlib
 import json
 import math
+import multiprocessing as mp
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
 from tqdm import tqdm
-import multiprocessing as mp
-import threading
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures import as_completed
 
 from phm.data.format import (
     FORMAT_VERSION,
@@ -50,13 +70,45 @@ from simulator.ema import DEFAULT_FIDELITY, actuator_gearbox_model, ema_actuator
 from simulator.life import LifeScenario, simulate_life
 from simulator.version import package_version
 
-__all__ = ["generate", "build_recording", "compute_life", "default_workers", "plan_recipe", "GenerationError"]
+__all__ = ["generate", "build_recording", "compute_life", "default_workers", "plan_recipe", "GenerationError",
+           "GenerationInterrupted", "ForeignDataset"]
 
 LIVES_DIR = ".lives"
+RECIPE_COPY = "recipe.toml"
+#: the feature cache of a dataset folder (``phm.features.dataset.CACHE_DIR``; this room may not
+#: import the features, a test checks that the two agree)
+FEATURE_CACHE_DIR = "features"
 
 
 class GenerationError(RuntimeError):
     """A failure that stops the whole generation (a life trajectory could not be computed)."""
+
+
+class GenerationInterrupted(BaseException):
+    """SIGINT or SIGTERM stopped :func:`generate` (a BaseException, as KeyboardInterrupt is, so
+    that no ``except Exception`` takes it for a failed recording). The pool is stopped, the
+    temporaries removed, the manifest of the ``complete`` recordings written; a rerun resumes."""
+
+    def __init__(self, signum: int):
+        self.signum = signum
+        self.complete: int | None = None
+        self.planned: int | None = None
+        super().__init__(f"interrupted by {signal.Signals(signum).name}")
+
+    @property
+    def exit_code(self) -> int:
+        """The shell's code for a process ended by this signal (130 for SIGINT, 143 for SIGTERM)."""
+        return 128 + self.signum
+
+
+class ForeignDataset(ParameterError):
+    """``out_dir`` holds another dataset: ``found`` (what its ``dataset.json`` records) is not
+    ``expected`` (the recipe being generated); ``replace`` says how to replace it anyway."""
+
+    def __init__(self, folder, found: str, expected: str, replace: str = "overwrite=True"):
+        self.found, self.expected = found, expected
+        super().__init__("generate.out_dir", str(folder),
+                         f"holds {found}, not {expected}; use another folder, or {replace} to replace it")
 
 
 def default_workers() -> int:
@@ -157,8 +209,37 @@ class _Serial:
             except Exception as exc:
                 yield i, _Failure(exc)
 
-    def close(self):
+    def close(self, terminate: bool = False):
         pass
+
+
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _watch_parent(parent_pid: int) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(0.5)
+    os._exit(1)
+
+
+def _end_with_parent(parent_pid: int) -> None:
+    """Pool-worker initializer: the worker dies with the process that started it (on Linux the
+    kernel sends it SIGKILL, elsewhere a thread polls the parent pid), ignores SIGINT (Ctrl-C
+    reaches the whole process group and the parent stops the pool) and has the default SIGTERM
+    (a forked worker would inherit the parent's handler)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    on_linux = sys.platform.startswith("linux")
+    if not (on_linux and ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL) == 0):
+        threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()  # pragma: no cover - not Linux
+    if os.getppid() != parent_pid:  # the parent died before this worker was set up
+        os._exit(1)
+
+
+def _exit_text(code: int | None) -> str:
+    if code is None:
+        return "exit status unknown"
+    return f"signal {-code}, {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
 
 
 class _Pool:
@@ -170,12 +251,27 @@ class _Pool:
         if method == "fork" and warm is not None:
             warm()
         self.name = f"process pool ({workers} workers, {method})"
-        self.ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method))
+        self.size, self.warm = workers, warm
+        self.ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method),
+                                      initializer=_end_with_parent, initargs=(os.getpid(),))
+        self.workers: list[mp.Process] = []
         if method == "fork":
-            self.ex.submit(int).result()  # start the workers now, before any other thread exists
+            self.ex.submit(int)  # forks every worker now, before the executor's own thread exists
+
+    def _submit(self, fn, item) -> Future:
+        """The item's future: one holding the error if the pool broke before it was submitted."""
+        try:
+            return self.ex.submit(fn, item)
+        except BrokenProcessPool as exc:
+            failed = Future()
+            failed.set_exception(exc)
+            return failed
 
     def map_unordered(self, fn, items):
-        futs = {self.ex.submit(fn, item): i for i, item in enumerate(items)}
+        futs = {self._submit(fn, item): i for i, item in enumerate(items)}
+        # every worker exists once the items are submitted; the executor keeps them in
+        # ``_processes`` (there is no public accessor before Python 3.14's terminate_workers)
+        self.workers = list(self.ex._processes.values())
         try:
             for f in as_completed(futs):
                 try:
@@ -187,7 +283,23 @@ class _Pool:
                 f.cancel()
             raise
 
-    def close(self):
+    def fresh(self, n_jobs: int) -> "_Pool":
+        """A new pool like this one, for ``n_jobs`` items (after this one broke)."""
+        return _Pool(min(self.size, n_jobs), self.warm)
+
+    def death(self) -> str:
+        """How the worker that broke the pool ended: the first exit that is not the SIGTERM
+        with which the pool then ends the others (call after ``close``)."""
+        codes = [p.exitcode for p in self.workers]
+        pools_own = -signal.SIGTERM
+        return _exit_text(next((c for c in codes if c not in (0, None, pools_own)),
+                               pools_own if pools_own in codes else None))
+
+    def close(self, terminate: bool = False):
+        """Shut the pool down; ``terminate``: end the workers now instead of letting them finish."""
+        if terminate:
+            for p in self.workers:
+                p.terminate()
         self.ex.shutdown(wait=True, cancel_futures=True)
 
 
@@ -226,7 +338,7 @@ class _Dask:
             self.client.cancel(futs)
             raise
 
-    def close(self):
+    def close(self, terminate: bool = False):  # the cluster's futures are cancelled in map_unordered
         if self.own:
             self.client.close()
 
@@ -285,21 +397,22 @@ def _lives(recipe: Recipe, out_dir: Path, make_executor, progress: bool) -> dict
         todo.append((s, p))
     if todo:
         ex = make_executor(len(todo))
+        bar = _bar(total=len(todo), desc=f"{recipe.name}: life trajectories", unit="unit", disable=not progress,
+                   file=sys.stderr, dynamic_ncols=True)
+        done = False
         try:
-            bar = _bar(total=len(todo), desc=f"{recipe.name}: life trajectories", unit="unit", disable=not progress,
-                       file=sys.stderr, dynamic_ncols=True)
             for i, res in ex.map_unordered(compute_life, [s for s, _ in todo]):
                 s, p = todo[i]
                 if isinstance(res, _Failure):
-                    bar.close()
                     raise GenerationError(f"life trajectory of unit {s['unit']} failed ({type(res.exc).__name__}: "
                                           f"{res.exc}); parameters {s}")
                 atomic_write_bytes(p, json.dumps(res).encode())
                 lives[s["unit"]] = res
                 bar.update(1)
-            bar.close()
+            done = True
         finally:
-            ex.close()
+            bar.close()
+            ex.close(terminate=not done)
     return lives
 
 
@@ -336,86 +449,258 @@ def _old_manifest(out_dir: Path) -> dict[str, ManifestEntry]:
         return {}
 
 
+def _remove_temporaries(out_dir: Path) -> None:
+    """The leftovers of an interrupted write."""
+    for tmp in sorted(out_dir.glob("*.tmp")):
+        tmp.unlink(missing_ok=True)
+
+
+# --------------------------------------------------------------------------------------
+# Which recipe a folder belongs to
+# --------------------------------------------------------------------------------------
+
+
+def _dataset_of(name, sha256) -> str:
+    return f"the dataset of recipe {name!r} (sha256 {sha256[:12]})" if sha256 else f"the dataset {name!r} (no recipe)"
+
+
+def _foreign(out_dir: Path, recipe: Recipe) -> tuple[str, Any] | None:
+    """(what made ``out_dir``, its recipe name) when ``dataset.json`` records another recipe
+    (name or content hash) than ``recipe``; None for a new folder or one of this recipe."""
+    path = out_dir / DATASET_NAME
+    if not path.exists():
+        return None
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+        name, sha256 = meta.get("name"), meta.get("recipe_sha256")
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError) as exc:
+        return f"an unreadable {DATASET_NAME} ({exc})", None
+    if (name, sha256) == (recipe.name, recipe.sha256):
+        return None
+    return _dataset_of(name, sha256), name
+
+
+def _made_from(path: Path, recipe_name) -> bool:
+    if not isinstance(recipe_name, str):  # an unreadable dataset.json names no recipe
+        return False
+    try:
+        return read_info(path).provenance.get("recipe") == recipe_name
+    except (DataFormatError, OSError):
+        return False
+
+
+def _remove_dataset(out_dir: Path, recipe_name) -> int:
+    """Remove the dataset in ``out_dir``: the recordings its manifest lists or whose provenance
+    names ``recipe_name`` (an interrupted run leaves no manifest), the manifest, ``dataset.json``,
+    the recipe copy and the feature cache; returns the number of recordings removed."""
+    files = set(_old_manifest(out_dir))
+    files |= {p.name for p in out_dir.glob("*.mcap") if p.name not in files and _made_from(p, recipe_name)}
+    for rel in files:
+        (out_dir / rel).unlink(missing_ok=True)
+    for name in (MANIFEST_NAME, DATASET_NAME, RECIPE_COPY):
+        (out_dir / name).unlink(missing_ok=True)
+    cache = out_dir / FEATURE_CACHE_DIR
+    for f in cache.glob("features-*"):
+        f.unlink()
+    with contextlib.suppress(OSError):  # not there, or holding something else
+        cache.rmdir()
+    return len(files)
+
+
+def _claim(out_dir: Path, recipe: Recipe, overwrite: bool) -> dict[str, Any] | None:
+    """Make sure ``out_dir`` is free for ``recipe``: refuse another recipe's dataset, or remove
+    it with ``overwrite``; returns what was replaced (None: nothing)."""
+    other = _foreign(out_dir, recipe)
+    if other is None:
+        return None
+    found, name = other
+    if not overwrite:
+        raise ForeignDataset(out_dir, found, _dataset_of(recipe.name, recipe.sha256))
+    return {"dataset": found, "recordings_removed": _remove_dataset(out_dir, name)}
+
+
+# --------------------------------------------------------------------------------------
+# Signals: SIGINT / SIGTERM stop a generation cleanly
+# --------------------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def _stop_on_signals():
+    """While the block runs, SIGINT and SIGTERM raise :class:`GenerationInterrupted` (further
+    ones are ignored while it stops); the previous handlers are restored after. Signals are
+    the main thread's: in another thread, or for a signal already ignored, nothing changes."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.SIG_DFL if h is None else h for s, h in previous.items() if h is not signal.SIG_IGN}
+
+    def stop(signum, frame):
+        for s in previous:
+            signal.signal(s, signal.SIG_IGN)
+        raise GenerationInterrupted(signum)
+
+    for s in previous:
+        signal.signal(s, stop)
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+# --------------------------------------------------------------------------------------
+# One generation
+# --------------------------------------------------------------------------------------
+
+
+class _Run:
+    """The state of one generation: the planned specs, the complete recordings, the failures."""
+
+    def __init__(self, recipe: Recipe, out_dir: Path, specs: list[dict], progress: bool, say: Callable[[str], None]):
+        self.recipe, self.out_dir, self.specs, self.progress, self.say = recipe, out_dir, specs, progress, say
+        self.entries: dict[int, ManifestEntry] = {}
+        self.failures: list[dict[str, Any]] = []
+
+    def write_meta(self, complete: bool) -> None:
+        """``dataset.json``: what made the folder, the counts, complete or not."""
+        r = self.recipe
+        meta = {"format": "phm.data.dataset", "format_version": FORMAT_VERSION, "name": r.name,
+                "description": r.description, "mode": r.mode, "recipe_file": Path(r.path).name,
+                "recipe_sha256": r.sha256, "seed": r.seed, "planned": len(self.specs),
+                "recordings": len(self.entries), "complete": complete, "manifest": MANIFEST_NAME}
+        atomic_write_bytes(self.out_dir / DATASET_NAME, (json.dumps(meta, indent=2) + "\n").encode())
+
+    def write_index(self, complete: bool) -> Path:
+        """The manifest of the complete recordings, then ``dataset.json``."""
+        manifest = write_manifest(self.out_dir, self.entries.values())
+        self.write_meta(complete)
+        return manifest
+
+    def build(self, ex, specs: list[dict]) -> list[dict]:
+        """Build ``specs`` on ``ex``, writing every complete file; returns the specs left
+        unfinished because a worker process died (the executor is closed after)."""
+        orphaned = []
+        bar = _bar(total=len(specs), desc=f"{self.recipe.name}", unit="rec", disable=not self.progress,
+                   file=sys.stderr, dynamic_ncols=True)
+        done = False
+        try:
+            for i, res in ex.map_unordered(build_recording, specs):
+                if isinstance(res, _Failure) and isinstance(res.exc, BrokenProcessPool):
+                    orphaned.append(specs[i])
+                else:
+                    self._keep(specs[i], res, bar)
+                bar.update(1)
+            done = True
+        finally:
+            bar.close()
+            ex.close(terminate=not done)
+        return sorted(orphaned, key=lambda s: s["index"])
+
+    def _keep(self, spec: dict, res, bar) -> None:
+        """A built recording written (atomically) and listed, or a failure reported."""
+        if isinstance(res, _Failure):
+            res = {"ok": False, "error": f"{type(res.exc).__name__}: {res.exc}"}
+        if res["ok"]:
+            path = self.out_dir / spec["file"]
+            atomic_write_bytes(path, res["data"])
+            self.entries[spec["index"]] = entry_from_info(read_info(path, data=res["data"]), self.out_dir)
+            return
+        self.failures.append({"index": spec["index"], "path": spec["file"], "params": spec["scenario"],
+                              "labels": spec["labels"], "error": res["error"]})
+        msg = (f"{self.recipe.name}: run {spec['index']} ({spec['file']}) failed: {res['error']}; "
+               f"parameters {json.dumps(spec['scenario'])}")
+        bar.write(msg, file=sys.stderr) if self.progress else self.say(msg)
+        bar.set_postfix(failed=len(self.failures))
+
+    def build_all(self, ex, todo: list[dict]) -> tuple[int, list[dict[str, Any]]]:
+        """Build ``todo``; the recordings a dying worker left unfinished are retried once in a
+        fresh pool. Returns (recordings retried, the ones not generated because a worker died)."""
+        orphaned = self.build(ex, todo)
+        retried = len(orphaned)
+        if orphaned:
+            self.say(f"{self.recipe.name}: worker process died ({ex.death()}); retrying the {retried} unfinished "
+                     "recording(s) in a fresh pool")
+            ex = ex.fresh(retried)
+            orphaned = self.build(ex, orphaned)
+        if orphaned:
+            death = ex.death()
+            self.say(f"{self.recipe.name}: worker process died again ({death}); {len(orphaned)} recording(s) "
+                     "not generated, left for a rerun")
+            reason = f"worker died ({death})"
+            return retried, [{"index": s["index"], "path": s["file"], "reason": reason} for s in orphaned]
+        return retried, []
+
+
 def generate(recipe: Recipe | str | os.PathLike, out_dir=None, *, workers: int | None = None, scheduler=None,
-             progress: bool = True, log: Callable[[str], None] | None = None) -> dict[str, Any]:
+             overwrite: bool = False, progress: bool = True, log: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Generate (or complete) the dataset of a recipe in ``out_dir`` (default ``data/<name>``).
 
     ``workers``: local processes (default: one per CPU; 1 runs in this process).
     ``scheduler``: a Dask scheduler address (or a ``distributed.Client``) instead.
+    ``overwrite``: replace the dataset of another recipe (or of another version of this one)
+    found in ``out_dir`` (module docstring); without it that is a :class:`ForeignDataset` error.
+    A folder of this very recipe is always resumed.
+    SIGINT / SIGTERM raise :class:`GenerationInterrupted` after stopping cleanly.
+
     Returns the summary: ``recipe, output, manifest, recordings, generated, skipped, failed,
-    failures [{index, path, params, error}], seconds, recorded_seconds, executor``."""
+    failures [{index, path, params, labels, error}], not_generated [{index, path, reason}]
+    (a worker died twice), retried (recordings retried after a worker died), replaced (None,
+    or {dataset, recordings_removed}), seconds, recorded_seconds, executor``."""
     t_start = time.perf_counter()
     recipe = recipe if isinstance(recipe, Recipe) else load_recipe(recipe)
     out_dir = Path(out_dir) if out_dir is not None else Path("data") / recipe.name
     if out_dir.exists() and not out_dir.is_dir():
         raise ValueError(f"-o: {out_dir} exists and is not a directory")
+    replaced = _claim(out_dir, recipe, overwrite) if out_dir.is_dir() else None
     out_dir.mkdir(parents=True, exist_ok=True)
     say = log or (lambda msg: print(msg, file=sys.stderr))
-    for tmp in sorted(out_dir.glob("*.tmp")):  # leftovers of an interrupted write
-        tmp.unlink()
+    _remove_temporaries(out_dir)
 
-    specs = plan_recipe(recipe, out_dir, workers=workers, scheduler=scheduler, progress=progress)
-    old = _old_manifest(out_dir)
-    entries: dict[int, ManifestEntry] = {}
-    todo = []
-    for spec in specs:
-        e = _existing_ok(out_dir / spec["file"], spec, old, out_dir)
-        if e is None:
-            todo.append(spec)
-        else:
-            entries[spec["index"]] = e
-    skipped = len(entries)
-    failures: list[dict[str, Any]] = []
-    executor_name = "none (all complete)"
-    if todo:
-        for stale in (MANIFEST_NAME, DATASET_NAME):  # the folder is incomplete until the end
-            (out_dir / stale).unlink(missing_ok=True)
-        ex = _executor(workers, scheduler, len(todo), warm=_warm_simulator)
-        executor_name = ex.name
-        if skipped and progress:
-            say(f"{recipe.name}: {skipped} of {len(specs)} recordings already complete, generating {len(todo)}")
-        bar = _bar(total=len(todo), desc=f"{recipe.name}", unit="rec", disable=not progress, file=sys.stderr,
-                   dynamic_ncols=True)
-        try:
-            for i, res in ex.map_unordered(build_recording, todo):
-                spec = todo[i]
-                if isinstance(res, _Failure):
-                    res = {"ok": False, "error": f"{type(res.exc).__name__}: {res.exc}"}
-                if res["ok"]:
-                    path = out_dir / spec["file"]
-                    atomic_write_bytes(path, res["data"])
-                    entries[spec["index"]] = entry_from_info(read_info(path, data=res["data"]), out_dir)
-                else:
-                    failures.append({"index": spec["index"], "path": spec["file"], "params": spec["scenario"],
-                                     "labels": spec["labels"], "error": res["error"]})
-                    msg = (f"{recipe.name}: run {spec['index']} ({spec['file']}) failed: {res['error']}; "
-                           f"parameters {json.dumps(spec['scenario'])}")
-                    bar.write(msg, file=sys.stderr) if progress else say(msg)
-                    bar.set_postfix(failed=len(failures))
-                bar.update(1)
-        finally:
-            bar.close()
-            ex.close()
-
-    manifest = write_manifest(out_dir, entries.values())
-    failures.sort(key=lambda f: f["index"])
-    meta = {"format": "phm.data.dataset", "format_version": FORMAT_VERSION, "name": recipe.name,
-            "description": recipe.description, "mode": recipe.mode, "recipe_file": Path(recipe.path).name,
-            "recipe_sha256": recipe.sha256, "seed": recipe.seed, "planned": len(specs), "recordings": len(entries),
-            "complete": not failures, "manifest": MANIFEST_NAME}
-    atomic_write_bytes(out_dir / DATASET_NAME, (json.dumps(meta, indent=2) + "\n").encode())
+    with _stop_on_signals():
+        specs = plan_recipe(recipe, out_dir, workers=workers, scheduler=scheduler, progress=progress)
+        run = _Run(recipe, out_dir, specs, progress, say)
+        old = _old_manifest(out_dir)
+        todo = []
+        for spec in specs:
+            e = _existing_ok(out_dir / spec["file"], spec, old, out_dir)
+            if e is None:
+                todo.append(spec)
+            else:
+                run.entries[spec["index"]] = e
+        skipped = len(run.entries)
+        executor_name, retried, not_generated = "none (all complete)", 0, []
+        if todo:
+            (out_dir / MANIFEST_NAME).unlink(missing_ok=True)  # the folder is incomplete until the end,
+            run.write_meta(complete=False)  # but says which recipe it belongs to
+            ex = _executor(workers, scheduler, len(todo), warm=_warm_simulator)
+            executor_name = ex.name
+            if skipped and progress:
+                say(f"{recipe.name}: {skipped} of {len(specs)} recordings already complete, generating {len(todo)}")
+            try:
+                retried, not_generated = run.build_all(ex, todo)
+            except GenerationInterrupted as stop:
+                _remove_temporaries(out_dir)
+                run.write_index(complete=False)
+                stop.complete, stop.planned = len(run.entries), len(specs)
+                raise
+        manifest = run.write_index(complete=not run.failures and not not_generated)
     if recipe.source_text:
-        atomic_write_bytes(out_dir / "recipe.toml", recipe.source_text.encode("utf-8"))
+        atomic_write_bytes(out_dir / RECIPE_COPY, recipe.source_text.encode("utf-8"))
+    failures = sorted(run.failures, key=lambda f: f["index"])
     return {
         "recipe": recipe.name,
         "output": str(out_dir),
         "manifest": str(manifest),
         "recordings": len(specs),
-        "generated": len(todo) - len(failures),
+        "generated": len(todo) - len(failures) - len(not_generated),
         "skipped": skipped,
         "failed": len(failures),
         "failures": failures,
+        "not_generated": not_generated,
+        "retried": retried,
+        "replaced": replaced,
         "seconds": time.perf_counter() - t_start,
-        "recorded_seconds": sum(e.duration_s for e in entries.values()),
+        "recorded_seconds": sum(e.duration_s for e in run.entries.values()),
         "executor": executor_name,
     }
