@@ -40,9 +40,11 @@ def _table(path: str):
 
 @register_step("generate", {"workers", "scheduler"}, input_keys=set(), file_keys={"recipe"})
 def generate_step(step, inputs, out: Path) -> dict:
-    """Generate (or complete) the recipe's dataset in the step's folder."""
+    """Generate (or complete) the recipe's dataset in the step's folder (the step's own: the
+    dataset of an edited recipe replaces the old one)."""
     s = step.settings
-    summary = generate(step.files["recipe"], out / "dataset", workers=s.get("workers"), scheduler=s.get("scheduler"))
+    summary = generate(step.files["recipe"], out / "dataset", workers=s.get("workers"), scheduler=s.get("scheduler"),
+                       overwrite=True)
     if summary["failed"]:
         raise RuntimeError(f"step {step.name!r}: {summary['failed']} recording(s) failed: "
                            f"{[f['error'] for f in summary['failures']][:3]}")

@@ -160,7 +160,7 @@ def test_killed_parent_leaves_no_worker(recipe, tmp_path):
         run.stop()
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_signal_stops_cleanly_and_the_rerun_completes_the_same_bytes(recipe, reference, tmp_path, sig):
     run = Run(recipe, tmp_path / "out")
     try:
