@@ -673,11 +673,11 @@ def generate(recipe: Recipe | str | os.PathLike, out_dir=None, *, workers: int |
         if todo:
             (out_dir / MANIFEST_NAME).unlink(missing_ok=True)  # the folder is incomplete until the end,
             run.write_meta(complete=False)  # but says which recipe it belongs to
-            ex = _executor(workers, scheduler, len(todo), warm=_warm_simulator)
-            executor_name = ex.name
             if skipped and progress:
                 say(f"{recipe.name}: {skipped} of {len(specs)} recordings already complete, generating {len(todo)}")
             try:
+                ex = _executor(workers, scheduler, len(todo), warm=_warm_simulator)
+                executor_name = ex.name
                 retried, not_generated = run.build_all(ex, todo)
             except GenerationInterrupted as stop:
                 _remove_temporaries(out_dir)
