@@ -16,14 +16,18 @@ def _cmd_train(args) -> int:
         table = select_feature_columns(table, args.feature_columns)
     model = train(table, args.task, args.model, target_false_alarm_rate=args.target_false_alarm_rate)
     path = model.save(args.output)
+    dropped = model.info.get("dropped_features", [])
     summary = {"task": model.task, "model": model.model_name, "output": str(path), "features": len(model.feature_names),
                "n_training_rows": model.n_training_rows, "n_training_recordings": model.n_training_recordings,
-               "threshold": model.threshold, "training_hash": model.training_hash}
+               "threshold": model.threshold, "training_hash": model.training_hash, "dropped_features": dropped}
     lines = [f"Trained {model.task} model '{model.model_name}' on {model.n_training_rows} windows of "
              f"{model.n_training_recordings} recordings ({len(model.feature_names)} features) -> {path}"]
     if model.threshold is not None:
         lines.append(f"  threshold P(cracked) >= {model.threshold:.4f} for a {args.target_false_alarm_rate:.1%} "
                      f"false-alarm target ({model.info.get('threshold_source')})")
+    if dropped:
+        lines.append(f"  dropped {len(dropped)} feature column(s) with nothing to learn from:")
+        lines += [f"    {d['column']}: {d['reason']}" for d in dropped]
     emit(summary, args.json, lines)
     return 0
 
@@ -43,6 +47,10 @@ def _cmd_evaluate(args) -> int:
             lines.append(f"  {key:18s} {m[key]:.4g}")
     if m.get("a90_95_note") and m.get("a90_95_m") is None:
         lines.append(f"  a90/95 not available: {m['a90_95_note']}")
+    if result.all_nan_features:
+        lines.append(f"  warning: {len(result.all_nan_features)} of the model's {len(model.feature_names)} features are "
+                     "all NaN in this table (filled with the training medians): "
+                     + ", ".join(result.all_nan_features))
     if args.report:
         lines.append(f"  report written to {summary['report']}")
     emit(summary, args.json, lines)

@@ -137,9 +137,12 @@ class EvaluationResult:
     roc: dict | None = None
     confusion: list | None = None
     pod: PodResult | None = None
+    #: The model's features that were all NaN in the evaluated table (filled with the training medians).
+    all_nan_features: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
-        d = {"task": self.task, "n_rows": self.n_rows, "n_recordings": self.n_recordings, **self.metrics}
+        d = {"task": self.task, "n_rows": self.n_rows, "n_recordings": self.n_recordings, **self.metrics,
+             "all_nan_features": list(self.all_nan_features)}
         if self.confusion is not None:
             d["confusion_matrix"] = self.confusion
         return d
@@ -161,10 +164,15 @@ def evaluate(model: TrainedModel, table: pd.DataFrame, group_col: str = "recordi
     """Score a held-out table. Detection: ROC AUC, confusion at the model's threshold,
     false_alarm_rate = FP / (FP + TN) with its 95 % upper bound (``false_alarm_upper_bound``),
     detection_rate = TP / (TP + FN), hit/miss POD per window with a90/95, and the alarms and
-    hits per value of the condition ``by`` (``by_condition``, when the table has it). Severity: accuracy, macro F1, confusion. Depth: MAE, RMSE, R^2."""
+    hits per value of the condition ``by`` (``by_condition``, when the table has it). Severity: accuracy, macro F1, confusion. Depth: MAE, RMSE, R^2.
+    The labels are checked by ``targets`` (a NaN label is an error) and the features by
+    ``TrainedModel.check_features`` (the model's all-NaN ones listed in ``all_nan_features``)."""
     if group_col not in table:
         raise ValueError(f"table: column {group_col!r} is required")
+    if not len(table):
+        raise ValueError("table: has no rows to evaluate on")
     y = targets(table, model.task)
+    all_nan = model.check_features(table)
     n_rec = int(table[group_col].nunique())
     if model.task == "detection":
         score = model.score(table)
@@ -183,15 +191,15 @@ def evaluate(model: TrainedModel, table: pd.DataFrame, group_col: str = "recordi
         if by is not None and by in table:
             metrics["by_condition"] = _by_condition(table, y, pred, by)
         return EvaluationResult("detection", len(table), n_rec, metrics,
-                                {"fpr": fpr.tolist(), "tpr": tpr.tolist()}, cm.tolist(), pod)
+                                {"fpr": fpr.tolist(), "tpr": tpr.tolist()}, cm.tolist(), pod, all_nan)
     if model.task == "severity":
         pred = model.predict(table)
         labels = sorted(set(np.unique(y)) | set(np.unique(pred)))
         cm = confusion_matrix(y, pred, labels=labels)
         metrics = {"accuracy": float(accuracy_score(y, pred)),
                    "macro_f1": float(f1_score(y, pred, average="macro")), "classes": [int(c) for c in labels]}
-        return EvaluationResult("severity", len(table), n_rec, metrics, None, cm.tolist())
+        return EvaluationResult("severity", len(table), n_rec, metrics, None, cm.tolist(), all_nan_features=all_nan)
     pred = model.predict(table)
     metrics = {"mae_m": float(mean_absolute_error(y, pred)), "rmse_m": float(math.sqrt(mean_squared_error(y, pred))),
                "r2": float(r2_score(y, pred)) if len(y) > 1 else None}
-    return EvaluationResult("depth", len(table), n_rec, metrics)
+    return EvaluationResult("depth", len(table), n_rec, metrics, all_nan_features=all_nan)

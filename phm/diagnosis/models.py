@@ -23,8 +23,8 @@ import joblib
 from phm.errors import fail
 from simulator.version import package_version
 
-__all__ = ["TASKS", "MODELS", "TrainedModel", "feature_columns", "select_feature_columns", "targets", "make_pipeline", "train",
-           "table_hash", "severity_classes", "SEVERITY_COLUMN"]
+__all__ = ["TASKS", "MODELS", "TrainedModel", "feature_columns", "screen_features", "select_feature_columns", "targets",
+           "make_pipeline", "train", "table_hash", "severity_classes", "SEVERITY_COLUMN"]
 
 TASKS = ("detection", "severity", "depth")
 MODELS = {"detection": ("logistic", "forest", "boosting"), "severity": ("logistic", "forest", "boosting"),
@@ -43,6 +43,56 @@ def feature_columns(table: pd.DataFrame) -> list[str]:
             if not c.startswith(META_PREFIXES) and c not in ID_COLUMNS and pd.api.types.is_numeric_dtype(table[c])]
 
 
+def _is_candidate(table: pd.DataFrame, column: str) -> bool:
+    """A column meant as a feature: a numeric non-label column, or any ``<channel>__<feature>__
+    <unit>`` column (a non-numeric one is a feature that went wrong, e.g. text in a CSV)."""
+    if column.startswith(META_PREFIXES) or column in ID_COLUMNS:
+        return False
+    return "__" in column or pd.api.types.is_numeric_dtype(table[column])
+
+
+def _unusable(values: pd.Series) -> str | None:
+    """Why a feature column cannot be learned from (None: it can)."""
+    if not pd.api.types.is_numeric_dtype(values):
+        text = values.dropna()
+        return f"non-numeric ({values.dtype}{f', e.g. {text.iloc[0]!r}' if len(text) else ''})"
+    if not values.notna().any():
+        return "all NaN"
+    distinct = values.dropna().unique()
+    if len(distinct) == 1:
+        return f"constant ({distinct[0]!r} in every row)"
+    return None
+
+
+def screen_features(table: pd.DataFrame) -> tuple[list[str], list[dict[str, str]]]:
+    """(the feature columns a model can learn from, the dropped ones as ``{"column", "reason"}``):
+    a feature column that is non-numeric, all NaN or constant carries nothing to learn and is
+    dropped. A table with no feature column at all, or whose every feature is all NaN (the
+    features could not be computed), is a ValueError: there is nothing honest to train on."""
+    candidates = [c for c in table.columns if _is_candidate(table, c)]
+    if not candidates:
+        raise ValueError("table: has no feature columns (numeric columns other than label_/cond_/meta_/truth_)")
+    reasons = {c: _unusable(table[c]) for c in candidates}
+    kept = [c for c in candidates if reasons[c] is None]
+    dropped = [{"column": c, "reason": r} for c, r in reasons.items() if r is not None]
+    if not kept:
+        all_nan = [d["column"] for d in dropped if d["reason"] == "all NaN"]
+        if len(all_nan) == len(candidates):
+            raise ValueError(f"table: every one of its {len(candidates)} feature columns is all NaN "
+                             f"({_first(all_nan)}): the features could not be computed for these recordings "
+                             "(channels they lack? windows too short?); nothing to learn from")
+        raise ValueError(f"table: none of its {len(candidates)} feature columns can be learned from: "
+                         + "; ".join(f"{d['column']}: {d['reason']}" for d in dropped[:10])
+                         + (" ..." if len(dropped) > 10 else ""))
+    return kept, dropped
+
+
+def _first(items, n: int = 5) -> str:
+    """The first ``n`` items, comma-separated, with `` ...`` if there are more."""
+    items = [str(i) for i in items]
+    return ", ".join(items[:n]) + (" ..." if len(items) > n else "")
+
+
 def select_feature_columns(table: pd.DataFrame, patterns) -> pd.DataFrame:
     """The table with only the feature columns (``<channel>__<feature>__<unit>``) that match
     one of the shell ``patterns`` (``fnmatch``, e.g. ``'*_snr__1'``); the other columns kept."""
@@ -53,34 +103,76 @@ def select_feature_columns(table: pd.DataFrame, patterns) -> pd.DataFrame:
     return table[[c for c in table.columns if "__" not in c] + picked]
 
 
-def _depth(table: pd.DataFrame) -> np.ndarray:
+def _bad_label(table: pd.DataFrame, column: str, mask: np.ndarray, what: str, task: str) -> ValueError:
+    """The error for the rows ``mask`` of the label ``column``: how many, which recordings, the
+    first offending value, and how to proceed."""
+    rows = np.flatnonzero(mask)
+    where = (f"{len(np.unique(table['recording_id'].to_numpy()[rows]))} recording(s): "
+             f"{_first(pd.unique(table['recording_id'].to_numpy()[rows]))}" if "recording_id" in table
+             else f"rows {_first(rows)}")
+    return ValueError(f"table: column {column!r} is {what} in {len(rows)} of {len(table)} rows ({where}; e.g. "
+                      f"{table[column].iloc[rows[0]]!r}): the {task} task cannot tell what those rows are; "
+                      f"drop them from the table (pandas: table[table[{column!r}].notna()]) or label those "
+                      "recordings")
+
+
+def _label(table: pd.DataFrame, column: str, task: str, *, whole: bool = False) -> np.ndarray:
+    """The label ``column`` as float; a ValueError naming the rows and recordings whose value is
+    missing (NaN), not a number, infinite or negative (or, ``whole``, not a whole number)."""
+    raw = table[column]
+    values = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
+    checks = [(raw.isna().to_numpy(), "missing (NaN)"), (np.isnan(values) & raw.notna().to_numpy(), "not a number"),
+              (np.isinf(values), "infinite"), (values < 0, "negative")]
+    if whole:
+        checks.append((np.isfinite(values) & (values != np.round(values)), "not a whole number"))
+    for mask, what in checks:
+        if mask.any():
+            raise _bad_label(table, column, mask, what, task)
+    return values
+
+
+def _depth(table: pd.DataFrame, task: str) -> np.ndarray:
     if DEPTH_COLUMN not in table:
         raise ValueError(f"table: column {DEPTH_COLUMN!r} is required for the labels (crack depth in m)")
-    return table[DEPTH_COLUMN].to_numpy(dtype=float)
+    return _label(table, DEPTH_COLUMN, task)
+
+
+def _severity_index(table: pd.DataFrame) -> np.ndarray:
+    if SEVERITY_COLUMN not in table:
+        raise ValueError(f"table: column {SEVERITY_COLUMN!r} is required for the severity task: the recordings "
+                         "carry severity classes only when their recipe defines [[labels.severity]]")
+    return _label(table, SEVERITY_COLUMN, "severity", whole=True).astype(int)
 
 
 def severity_classes(table: pd.DataFrame) -> tuple[str, ...]:
     """The recipe's severity class names by index (``label_severity`` at each
     ``label_severity_index``; the indices as text where the names are absent)."""
-    if SEVERITY_COLUMN not in table:
-        raise ValueError(f"table: column {SEVERITY_COLUMN!r} is required for the severity task: the recordings "
-                         "carry severity classes only when their recipe defines [[labels.severity]]")
-    idx = table[SEVERITY_COLUMN].to_numpy()
+    idx = _severity_index(table)
     names = table[SEVERITY_NAME_COLUMN].to_numpy() if SEVERITY_NAME_COLUMN in table else idx.astype(str)
-    pairs = dict(zip(idx.astype(int).tolist(), map(str, names)))
+    pairs = dict(zip(idx.tolist(), map(str, names)))
     return tuple(pairs.get(i, str(i)) for i in range(max(pairs) + 1))
 
 
 def targets(table: pd.DataFrame, task: str) -> np.ndarray:
-    """detection: cracked (depth > 0); severity: the recipe's class index; depth: metres."""
+    """detection: cracked (depth > 0); severity: the recipe's class index; depth: metres.
+    A label that is missing (NaN), not a number, infinite or negative is a ValueError naming
+    how many rows and which recordings carry it: such a row is neither healthy nor cracked."""
     if task == "detection":
-        return (_depth(table) > 0).astype(int)
+        return (_depth(table, task) > 0).astype(int)
     if task == "severity":
-        severity_classes(table)  # the column is there
-        return table[SEVERITY_COLUMN].to_numpy(dtype=int)
+        return _severity_index(table)
     if task == "depth":
-        return _depth(table)
+        return _depth(table, task)
     raise ValueError(f"task: value {task!r} must be one of {TASKS}")
+
+
+def _single_class(y: np.ndarray, task: str, table: pd.DataFrame) -> ValueError:
+    what = ({1: f"cracked ({DEPTH_COLUMN} > 0)", 0: f"healthy ({DEPTH_COLUMN} = 0)"}[int(y[0])] if task == "detection"
+            else f"of severity class {int(y[0])} ({SEVERITY_COLUMN})")
+    n_rec = f" of {table['recording_id'].nunique()} recordings" if "recording_id" in table else ""
+    return ValueError(f"table: the {task} labels have a single class: every one of the {len(y)} rows{n_rec} is "
+                      f"{what}; a {task} model needs {'healthy and cracked' if task == 'detection' else 'two or more classes of'}"
+                      " recordings to learn from")
 
 
 def make_pipeline(task: str, model: str, random_state: int = 0) -> Pipeline:
@@ -127,11 +219,24 @@ class TrainedModel:
     target_false_alarm_rate: float | None = None
     info: dict = field(default_factory=dict)
 
-    def check_features(self, table: pd.DataFrame) -> None:
+    def check_features(self, table: pd.DataFrame) -> list[str]:
+        """The model's features that are all NaN in ``table`` (the imputer fills them with the
+        training medians); a ValueError if the table lacks one of them, has one that is not
+        numeric, or has every one all NaN (every row would get the same answer)."""
         missing = [c for c in self.feature_names if c not in table.columns]
         if missing:
             raise ValueError(f"table: lacks {len(missing)} feature(s) the model was trained on: {missing[:10]}"
                              f"{' ...' if len(missing) > 10 else ''}")
+        text = [c for c in self.feature_names if not pd.api.types.is_numeric_dtype(table[c])]
+        if text:
+            raise ValueError(f"table: {len(text)} of the model's feature columns are not numeric: "
+                             + "; ".join(f"{c}: {_unusable(table[c])}" for c in text[:5]) + (" ..." if len(text) > 5 else ""))
+        all_nan = [c for c in self.feature_names if not table[c].notna().any()]
+        if len(all_nan) == len(self.feature_names):
+            raise ValueError(f"table: every one of the model's {len(all_nan)} features is all NaN ({_first(all_nan)}): "
+                             "the features could not be computed for these recordings (channels they lack? windows "
+                             "too short?); every row would get the same answer")
+        return all_nan
 
     def _x(self, table: pd.DataFrame) -> pd.DataFrame:
         self.check_features(table)
@@ -213,24 +318,24 @@ def _detection_threshold(pipeline_factory, x, y, groups, target_far: float) -> t
 def train(table: pd.DataFrame, task: str, model: str | None = None, group_col: str = "recording_id",
           target_false_alarm_rate: float = 0.01,
           random_state: int = 0) -> TrainedModel:
-    """Fit the task's Pipeline on the feature table; for detection, choose the threshold for the
-    target false-alarm rate from group-aware out-of-fold scores."""
+    """Fit the task's Pipeline on the feature table's usable features (``screen_features``: the
+    non-numeric, all-NaN and constant ones are dropped and listed in ``info["dropped_features"]``);
+    for detection, choose the threshold for the target false-alarm rate from group-aware
+    out-of-fold scores. Labels are checked by ``targets`` (a NaN label is an error)."""
     if task not in TASKS:
         raise ValueError(f"task: value {task!r} must be one of {TASKS}")
     model = model or ("linear" if task == "depth" else "logistic")
     if not 0 < target_false_alarm_rate < 0.5:
         raise ValueError(f"target_false_alarm_rate: value {target_false_alarm_rate!r} must be in (0, 0.5)")
-    feats = [c for c in feature_columns(table) if table[c].notna().any()]  # all-NaN: undefined here
-    if not feats:
-        raise ValueError("table: has no feature columns (numeric columns other than label_/cond_/meta_/truth_)")
+    feats, dropped = screen_features(table)
     groups = _groups(table, group_col)
     y = targets(table, task)
     if task != "depth" and len(np.unique(y)) < 2:
-        raise ValueError(f"table: the {task} labels have a single class {np.unique(y)}; need healthy and cracked rows")
+        raise _single_class(y, task, table)
     x = table[feats]
     factory = lambda: make_pipeline(task, model, random_state)  # noqa: E731
     pipe = factory().fit(x, y)
-    threshold, info = None, {}
+    threshold, info = None, {"dropped_features": dropped}
     if task == "detection":
         threshold, source = _detection_threshold(factory, x, y, groups, target_false_alarm_rate)
         info["threshold_source"] = source
