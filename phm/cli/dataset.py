@@ -54,13 +54,23 @@ def _cmd_generate(args) -> int:
     return 1 if summary["failed"] else 0
 
 
+def _incomplete(s: dict) -> str:
+    """`` (INCOMPLETE: why)`` when dataset.json says the dataset is not complete."""
+    if s["complete"] in (None, True):
+        return ""
+    why = [f"{len(s['left_out'])} bad file(s) left out by `phm dataset index`"] if s["left_out"] else []
+    if s["planned"] is not None and s["recordings"] < s["planned"]:
+        why.append(f"{s['recordings']} of {s['planned']} planned recordings")
+    return f" (INCOMPLETE: {'; '.join(why) or 'some runs failed'})"
+
+
 def _cmd_info(args) -> int:
     ds = Dataset(args.directory)
     s = dataset_summary(ds)
     lines = [f"Dataset {s['name'] or ''} in {s['directory']}: {s['recordings']} recordings, "
-             f"{s['recorded_seconds']:g} recorded seconds, {_size(s['size_bytes'])}"
-             + ("" if s["complete"] in (None, True) else " (INCOMPLETE: some runs failed)"),
+             f"{s['recorded_seconds']:g} recorded seconds, {_size(s['size_bytes'])}" + _incomplete(s),
              f"  sample rates: {', '.join(f'{r:g} Hz' for r in s['sample_rates_hz'])}"]
+    lines += [f"  left out {b['path']}: {b['reason']}" for b in s["left_out"]]
     if s["channels"] and "error" not in s["channels"][0]:
         sensor = [c["name"] for c in s["channels"] if c["role"] == "sensor"]
         truth = [c["name"] for c in s["channels"] if c["role"] == "truth"]

@@ -3,7 +3,9 @@
 The manifest is JSON lines (one object per recording, sorted by ``path``; columns in
 docs/dataset-format.md, "Manifest"). Everything in it comes from the files themselves
 (``rebuild_manifest``), so it can always be regenerated; it adds the checksum that lets
-``verify_dataset`` detect any changed byte.
+``verify_dataset`` detect any changed byte. ``dataset.json`` (``dataset_meta``) says what the
+folder was made from and whether it is complete; re-indexing keeps that honest: a file left
+out, or fewer recordings than planned, marks it incomplete (``complete``, ``left_out``).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ __all__ = [
     "read_manifest",
     "write_manifest",
     "rebuild_manifest",
+    "dataset_meta",
     "scan_files",
     "verify_dataset",
     "Dataset",
@@ -164,7 +167,8 @@ def rebuild_manifest(directory, *, write: bool = True, progress: bool | None = F
     """Rebuild the manifest from the files' metadata alone (each file's CRCs are checked).
 
     Returns (entries, bad files as ``{"path", "reason"}``); writes ``manifest.jsonl`` if
-    ``write``. Bad files are left out of the manifest."""
+    ``write``, and updates ``dataset.json``'s ``recordings``, ``complete`` and ``left_out``
+    (``_record_completeness``). Bad files are left out of the manifest."""
     directory = Path(directory)
     if not directory.is_dir():
         raise ValueError(f"{directory}: not a directory")
@@ -177,7 +181,35 @@ def rebuild_manifest(directory, *, write: bool = True, progress: bool | None = F
             bad.append({"path": _rel(p, directory), "reason": exc.reason})
     if write:
         write_manifest(directory, entries)
+        _record_completeness(directory, entries, bad)
     return entries, bad
+
+
+def dataset_meta(directory) -> dict[str, Any]:
+    """The folder's ``dataset.json`` (name, recipe, ``planned``, ``recordings``, ``complete``,
+    ``left_out``, ...); ``{}`` if it is absent or unreadable."""
+    p = Path(directory) / DATASET_NAME
+    try:
+        meta = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return {}
+    return meta if isinstance(meta, dict) else {}
+
+
+def _record_completeness(directory: Path, entries: list[ManifestEntry], bad: list[dict[str, str]]) -> None:
+    """After re-indexing, ``dataset.json`` says what the manifest now holds: ``recordings``,
+    ``left_out`` (the bad files with their reasons) and ``complete`` (no file left out and, if
+    the folder says how many were ``planned``, none missing). A folder without ``dataset.json``
+    gets one only to record left-out files: index cannot know that a folder is complete."""
+    meta = dataset_meta(directory)
+    if not meta and not bad:
+        return
+    planned = meta.get("planned")
+    short = isinstance(planned, int) and len(entries) < planned
+    meta.update({"format": meta.get("format", "phm.data.dataset"),
+                 "format_version": meta.get("format_version", FORMAT_VERSION), "recordings": len(entries),
+                 "complete": not bad and not short, "left_out": bad, "manifest": MANIFEST_NAME})
+    atomic_write_bytes(directory / DATASET_NAME, (json.dumps(meta, indent=2) + "\n").encode())
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -363,13 +395,7 @@ def _value_summary(values: list) -> dict[str, Any]:
 
 
 def dataset_summary(ds: Dataset) -> dict[str, Any]:
-    meta = {}
-    p = ds.directory / DATASET_NAME
-    if p.is_file():
-        try:
-            meta = json.loads(p.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
-            meta = {}
+    meta = dataset_meta(ds.directory)
     lab, cond = ds.keys()
     labels = {k: _value_summary([e.labels[k] for e in ds.entries if k in e.labels]) for k in sorted(lab)}
     conditions = {k: _value_summary([e.conditions[k] for e in ds.entries if k in e.conditions]) for k in sorted(cond)}
@@ -390,6 +416,8 @@ def dataset_summary(ds: Dataset) -> dict[str, Any]:
         "recorded_seconds": sum(e.duration_s for e in ds.entries),
         "sample_rates_hz": sorted({e.sample_rate_hz for e in ds.entries}),
         "complete": meta.get("complete"),
+        "planned": meta.get("planned"),
+        "left_out": meta.get("left_out", []),
         "channels": channels,
         "labels": labels,
         "conditions": conditions,

@@ -7,6 +7,11 @@
   ``truth_*`` channels kept apart, labels and conditions from the file's metadata,
   ``recording_id`` from the file) and runs the :class:`~phm.features.FeatureExtractor` on it.
   A file that cannot be read is an error naming the file and the reason: it is never skipped.
+  Channels asked for (``channels=``) that the first recording does not have (nor derives, as
+  ``iq_a``) are an error before any work (they would give all-NaN columns). A dataset whose
+  ``dataset.json`` says it is incomplete (failed runs, or files ``phm dataset index`` left out)
+  gives a ``RuntimeWarning`` naming what is missing: its listed recordings are each valid, so
+  the table is computed, but it covers only them.
 - :func:`table_or_dataset` is what the commands that take ``DATASET_OR_FEATURES`` call: a
   ``.parquet`` / ``.csv`` feature table is read as it is; a dataset folder gets its features
   computed once and cached in ``DIR/features/`` (see "Cache" below).
@@ -50,8 +55,9 @@ import pandas as pd
 
 from tqdm.auto import tqdm
 
-from phm.data.format import DataFormatError, read_info
-from phm.data.manifest import Dataset
+from phm.data.format import DataFormatError, read_info, unit_suffix
+from phm.errors import fail
+from phm.data.manifest import Dataset, dataset_meta
 from phm.features.signals import GearTrain, Signals
 from phm.features.transformers import FeatureExtractor, window_bounds
 from simulator.version import package_version
@@ -94,6 +100,36 @@ def _check_params(extractor_params: Mapping[str, Any]) -> None:
                          "compute such features with FeatureExtractor.fit(train).transform(test), not per dataset")
 
 
+def _check_channels(ds, fx: FeatureExtractor, extractor_params: Mapping[str, Any]) -> None:
+    """Channels asked for (``channels``) must be ones the recordings have (or ``iq_a`` / ``id_a``,
+    derived from them): checked against the first recording's channels before any work, since
+    an unknown channel would give all-NaN feature columns."""
+    if "channels" not in extractor_params or not len(ds):
+        return
+    first = ds.directory / ds.entries[0].path
+    sensors = [f"{c.name}_{unit_suffix(c.unit)}" for c in read_info(first).channels.values() if c.role == "sensor"]
+    missing = fx.unavailable_channels(sensors)
+    if missing:
+        asked = extractor_params["channels"]
+        fail("dataset_features.channels", [asked] if isinstance(asked, str) else list(asked),
+             f"names {missing}, which the recordings do not have: {ds.entries[0].path} has the sensor channels "
+             f"{sensors} (iq_a and id_a are derived from the phase currents and the angle)")
+
+
+def _warn_if_incomplete(dataset_dir) -> None:
+    """A RuntimeWarning if ``dataset.json`` says the dataset is not complete (module docstring)."""
+    meta = dataset_meta(dataset_dir)
+    if meta.get("complete") is not False:
+        return
+    left_out = meta.get("left_out") or []
+    why = [f"{len(left_out)} bad file(s) left out ({', '.join(str(b.get('path')) for b in left_out[:5])}"
+           f"{' ...' if len(left_out) > 5 else ''})"] if left_out else []
+    if isinstance(meta.get("planned"), int):
+        why.append(f"{meta.get('recordings')} of {meta['planned']} planned recordings")
+    warnings.warn(f"{dataset_dir}: dataset.json says the dataset is incomplete ({'; '.join(why) or 'some runs failed'}): "
+                  "the feature table covers the listed recordings only (`phm dataset info` says more)", RuntimeWarning)
+
+
 def _dataset_gear(ds, gear):
     """The gear train to use: ``gear`` if given, else the first recording's gear-train
     metadata (every other recording must carry the same: checked as they are read)."""
@@ -134,6 +170,7 @@ def dataset_features(dataset_dir, gear: GearTrain | None = None, window_s: float
     got. Columns: the extractor's (``recording_id``, window bookkeeping, ``<channel>__<feature>
     __<unit>`` features, ``label_*``, ``cond_*``) plus ``unit_id`` and ``source_path``
     (module docstring)."""
+    _warn_if_incomplete(dataset_dir)
     return _dataset_features_run(dataset_dir, gear, window_s, overlap, progress, where, **extractor_params)[0]
 
 
@@ -147,6 +184,7 @@ def _dataset_features_run(dataset_dir, gear: GearTrain | None = None, window_s: 
     gear, gear_source = _dataset_gear(ds, gear)
     fx = FeatureExtractor(gear=gear, window_s=window_s, overlap=overlap, progress=False, **extractor_params)
     fx._config()  # validate the parameters before reading anything
+    _check_channels(ds, fx, extractor_params)
     fx.fit([])  # nothing is learned without na4_baseline
     n = len(ds)
     entries = ds.entries
@@ -336,6 +374,7 @@ def feature_table(path, *, gear: GearTrain | None = None, window_s: float | None
     if not (p / "manifest.jsonl").is_file():
         raise ValueError(f"{path}: a folder without manifest.jsonl is not a dataset (incomplete generation? "
                          f"`phm dataset index {path}` rebuilds it)")
+    _warn_if_incomplete(p)
     if not cache or callable(where):
         return _dataset_features_run(p, gear, window_s, overlap, progress, where, **extractor_params)
 
@@ -343,6 +382,7 @@ def feature_table(path, *, gear: GearTrain | None = None, window_s: float | None
     _check_params(extractor_params)
     ds = _open_dataset(p, where)
     gear_used, gear_source = _dataset_gear(ds, gear)
+    _check_channels(ds, FeatureExtractor(gear=gear_used, **extractor_params), extractor_params)
     pkey, doc = cache_key(gear_used, window_s, overlap, extractor_params)
     if where is not None:
         doc["where"] = {k: _plain(v) for k, v in sorted(dict(where).items())}

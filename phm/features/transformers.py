@@ -49,7 +49,9 @@ Families (``families`` parameter of :class:`FeatureExtractor`):
   their local noise floor (SNR).
 
 Channel ``iq_a`` / ``id_a`` are derived (Park) from ``current_channels`` and the angle; any other
-name must be a channel of the recording (a missing channel gives NaN features).
+name must be a channel of the recording (a missing channel gives NaN features;
+``unavailable_channels`` tells which of ``channels`` a recording cannot give, and
+``phm.features.dataset`` refuses a dataset whose first recording lacks one that was asked for).
 """
 
 from __future__ import annotations
@@ -836,6 +838,15 @@ class _WindowedFeatures(TransformerMixin, BaseEstimator):
 
     def feature_names(self) -> list[str]:
         return [d.column for d in self._definitions(self._config())]
+
+    def unavailable_channels(self, available: Iterable[str]) -> list[str]:
+        """The ``channels`` that a recording with the sensor channels ``available`` (names as in
+        :class:`Signals`, e.g. ``output_torque_nm``) cannot give: neither among them nor derivable
+        (``iq_a`` / ``id_a`` need the first two ``current_channels`` and the ``angle_channel``)."""
+        cfg = self._config()
+        have = set(available)
+        derivable = cfg.angle_channel in have and len(cfg.current_channels) >= 2 and set(cfg.current_channels[:2]) <= have
+        return [ch for ch in cfg.channels if ch not in have and not (ch in DERIVED_CHANNELS and derivable)]
 
     def _definitions(self, cfg) -> list[FeatureDef]:
         seen = {}
