@@ -74,7 +74,8 @@ def test_nan_depth_labels_are_a_named_error_at_train_and_evaluate(split, clean_m
     bad = with_nan_depth(train_t, ids)
     n_rows = int(bad.label_crack_depth_m.isna().sum())
     with pytest.raises(ValueError, match=rf"'label_crack_depth_m' is missing \(NaN\) in {n_rows} of {len(bad)} rows "
-                                         rf"\(3 recording\(s\): {', '.join(ids)}\).*drop them.*or label"):
+                                         rf"\(3 recording\(s\): {', '.join(ids)}\).*drop those rows from the table "
+                                         r"or label those recordings"):
         train(bad, "detection")
     with pytest.raises(ValueError, match="missing"):
         targets(bad, "depth")

@@ -48,9 +48,9 @@ def _cmd_evaluate(args) -> int:
     if m.get("a90_95_note") and m.get("a90_95_m") is None:
         lines.append(f"  a90/95 not available: {m['a90_95_note']}")
     if result.all_nan_features:
-        lines.append(f"  warning: {len(result.all_nan_features)} of the model's {len(model.feature_names)} features are "
-                     "all NaN in this table (filled with the training medians): "
-                     + ", ".join(result.all_nan_features))
+        n_nan, n_all = len(result.all_nan_features), len(model.feature_names)
+        lines.append(f"  warning: {n_nan} of the model's {n_all} features are all NaN in this table (filled with the "
+                     "training medians): " + ", ".join(result.all_nan_features))
     if args.report:
         lines.append(f"  report written to {summary['report']}")
     emit(summary, args.json, lines)

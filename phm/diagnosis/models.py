@@ -55,10 +55,10 @@ def _unusable(values: pd.Series) -> str | None:
     """Why a feature column cannot be learned from (None: it can)."""
     if not pd.api.types.is_numeric_dtype(values):
         text = values.dropna()
-        return f"non-numeric ({values.dtype}{f', e.g. {text.iloc[0]!r}' if len(text) else ''})"
+        return f"non-numeric (e.g. {text.iloc[0]!r})" if len(text) else "non-numeric"
     if not values.notna().any():
         return "all NaN"
-    distinct = values.dropna().unique()
+    distinct = values.dropna().unique().tolist()
     if len(distinct) == 1:
         return f"constant ({distinct[0]!r} in every row)"
     return None
@@ -103,17 +103,22 @@ def select_feature_columns(table: pd.DataFrame, patterns) -> pd.DataFrame:
     return table[[c for c in table.columns if "__" not in c] + picked]
 
 
+_MISSING = "missing (NaN)"
+
+
 def _bad_label(table: pd.DataFrame, column: str, mask: np.ndarray, what: str, task: str) -> ValueError:
-    """The error for the rows ``mask`` of the label ``column``: how many, which recordings, the
-    first offending value, and how to proceed."""
+    """The error for the rows ``mask`` of the label ``column``: how many, which recordings (the
+    first few), the first offending value, and how to proceed."""
     rows = np.flatnonzero(mask)
-    where = (f"{len(np.unique(table['recording_id'].to_numpy()[rows]))} recording(s): "
-             f"{_first(pd.unique(table['recording_id'].to_numpy()[rows]))}" if "recording_id" in table
-             else f"rows {_first(rows)}")
-    return ValueError(f"table: column {column!r} is {what} in {len(rows)} of {len(table)} rows ({where}; e.g. "
-                      f"{table[column].iloc[rows[0]]!r}): the {task} task cannot tell what those rows are; "
-                      f"drop them from the table (pandas: table[table[{column!r}].notna()]) or label those "
-                      "recordings")
+    if "recording_id" in table:
+        ids = pd.unique(table["recording_id"].to_numpy()[rows])
+        where = f"{len(ids)} recording(s): {_first(ids)}"
+    else:
+        where = f"rows {_first(rows)}"
+    example = "" if what == _MISSING else f"; e.g. {table[column].iloc[rows[:1]].tolist()[0]!r}"
+    return ValueError(f"table: column {column!r} is {what} in {len(rows)} of {len(table)} rows ({where}{example}): "
+                      f"the {task} task cannot tell what those rows are; drop those rows from the table or label "
+                      "those recordings")
 
 
 def _label(table: pd.DataFrame, column: str, task: str, *, whole: bool = False) -> np.ndarray:
@@ -121,7 +126,7 @@ def _label(table: pd.DataFrame, column: str, task: str, *, whole: bool = False) 
     missing (NaN), not a number, infinite or negative (or, ``whole``, not a whole number)."""
     raw = table[column]
     values = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
-    checks = [(raw.isna().to_numpy(), "missing (NaN)"), (np.isnan(values) & raw.notna().to_numpy(), "not a number"),
+    checks = [(raw.isna().to_numpy(), _MISSING), (np.isnan(values) & raw.notna().to_numpy(), "not a number"),
               (np.isinf(values), "infinite"), (values < 0, "negative")]
     if whole:
         checks.append((np.isfinite(values) & (values != np.round(values)), "not a whole number"))
@@ -167,12 +172,14 @@ def targets(table: pd.DataFrame, task: str) -> np.ndarray:
 
 
 def _single_class(y: np.ndarray, task: str, table: pd.DataFrame) -> ValueError:
-    what = ({1: f"cracked ({DEPTH_COLUMN} > 0)", 0: f"healthy ({DEPTH_COLUMN} = 0)"}[int(y[0])] if task == "detection"
-            else f"of severity class {int(y[0])} ({SEVERITY_COLUMN})")
+    if task == "detection":
+        what = f"cracked ({DEPTH_COLUMN} > 0)" if y[0] else f"healthy ({DEPTH_COLUMN} = 0)"
+        need = "healthy and cracked recordings"
+    else:
+        what, need = f"of severity class {int(y[0])} ({SEVERITY_COLUMN})", "recordings of two or more classes"
     n_rec = f" of {table['recording_id'].nunique()} recordings" if "recording_id" in table else ""
     return ValueError(f"table: the {task} labels have a single class: every one of the {len(y)} rows{n_rec} is "
-                      f"{what}; a {task} model needs {'healthy and cracked' if task == 'detection' else 'two or more classes of'}"
-                      " recordings to learn from")
+                      f"{what}; a {task} model needs {need} to learn from")
 
 
 def make_pipeline(task: str, model: str, random_state: int = 0) -> Pipeline:
@@ -230,7 +237,8 @@ class TrainedModel:
         text = [c for c in self.feature_names if not pd.api.types.is_numeric_dtype(table[c])]
         if text:
             raise ValueError(f"table: {len(text)} of the model's feature columns are not numeric: "
-                             + "; ".join(f"{c}: {_unusable(table[c])}" for c in text[:5]) + (" ..." if len(text) > 5 else ""))
+                             + "; ".join(f"{c}: {_unusable(table[c])}" for c in text[:5])
+                             + (" ..." if len(text) > 5 else ""))
         all_nan = [c for c in self.feature_names if not table[c].notna().any()]
         if len(all_nan) == len(self.feature_names):
             raise ValueError(f"table: every one of the model's {len(all_nan)} features is all NaN ({_first(all_nan)}): "

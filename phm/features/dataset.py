@@ -126,8 +126,9 @@ def _warn_if_incomplete(dataset_dir) -> None:
            f"{' ...' if len(left_out) > 5 else ''})"] if left_out else []
     if isinstance(meta.get("planned"), int):
         why.append(f"{meta.get('recordings')} of {meta['planned']} planned recordings")
-    warnings.warn(f"{dataset_dir}: dataset.json says the dataset is incomplete ({'; '.join(why) or 'some runs failed'}): "
-                  "the feature table covers the listed recordings only (`phm dataset info` says more)", RuntimeWarning)
+    warnings.warn(f"{dataset_dir}: dataset.json says the dataset is incomplete "
+                  f"({'; '.join(why) or 'some runs failed'}): the feature table covers the listed recordings only "
+                  "(`phm dataset info` says more)", RuntimeWarning)
 
 
 def _dataset_gear(ds, gear):

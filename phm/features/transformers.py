@@ -845,7 +845,8 @@ class _WindowedFeatures(TransformerMixin, BaseEstimator):
         (``iq_a`` / ``id_a`` need the first two ``current_channels`` and the ``angle_channel``)."""
         cfg = self._config()
         have = set(available)
-        derivable = cfg.angle_channel in have and len(cfg.current_channels) >= 2 and set(cfg.current_channels[:2]) <= have
+        currents = cfg.current_channels[:2]
+        derivable = cfg.angle_channel in have and len(currents) == 2 and set(currents) <= have
         return [ch for ch in cfg.channels if ch not in have and not (ch in DERIVED_CHANNELS and derivable)]
 
     def _definitions(self, cfg) -> list[FeatureDef]:
