@@ -169,7 +169,7 @@ def test_cli_train_prints_the_dropped_columns_and_refuses_dead_tables(split, tmp
     r = run_cli("train", junk, "--task", "detection", "--output", tmp_path / "m.joblib")
     assert r.returncode == 0, r.stderr
     assert f"threshold P(cracked) >= {CLEAN_THRESHOLD:.4f}" in r.stdout
-    assert ("  dropped 3 feature column(s) with nothing to learn from:\n    bus__dead__v: all NaN\n"
+    assert ("  dropped 3 feature column(s) with nothing to learn from:\n    all NaN (1): bus__dead__v\n"
             "    direction: constant (1 in every row)\n    ambient__label__1: non-numeric (e.g. 'n/a')\n") in r.stdout
 
     half_dead = tmp_path / "half.parquet"

@@ -10,6 +10,13 @@ from phm.report.evaluation import write_evaluation_report
 __all__ = ["add_diagnosis_commands"]
 
 
+def _dropped_lines(dropped: list[dict]) -> list[str]:
+    """One line per dropped column, the all-NaN ones together on one line."""
+    all_nan = [d["column"] for d in dropped if d["reason"] == "all NaN"]
+    lines = [f"    all NaN ({len(all_nan)}): {', '.join(all_nan)}"] if all_nan else []
+    return lines + [f"    {d['column']}: {d['reason']}" for d in dropped if d["reason"] != "all NaN"]
+
+
 def _cmd_train(args) -> int:
     table = table_or_dataset(args.features)
     if args.feature_columns:
@@ -27,7 +34,7 @@ def _cmd_train(args) -> int:
                      f"false-alarm target ({model.info.get('threshold_source')})")
     if dropped:
         lines.append(f"  dropped {len(dropped)} feature column(s) with nothing to learn from:")
-        lines += [f"    {d['column']}: {d['reason']}" for d in dropped]
+        lines += _dropped_lines(dropped)
     emit(summary, args.json, lines)
     return 0
 
