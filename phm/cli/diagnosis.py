@@ -10,20 +10,31 @@ from phm.report.evaluation import write_evaluation_report
 __all__ = ["add_diagnosis_commands"]
 
 
+def _dropped_lines(dropped: list[dict]) -> list[str]:
+    """One line per dropped column, the all-NaN ones together on one line."""
+    all_nan = [d["column"] for d in dropped if d["reason"] == "all NaN"]
+    lines = [f"    all NaN ({len(all_nan)}): {', '.join(all_nan)}"] if all_nan else []
+    return lines + [f"    {d['column']}: {d['reason']}" for d in dropped if d["reason"] != "all NaN"]
+
+
 def _cmd_train(args) -> int:
     table = table_or_dataset(args.features)
     if args.feature_columns:
         table = select_feature_columns(table, args.feature_columns)
     model = train(table, args.task, args.model, target_false_alarm_rate=args.target_false_alarm_rate)
     path = model.save(args.output)
+    dropped = model.info.get("dropped_features", [])
     summary = {"task": model.task, "model": model.model_name, "output": str(path), "features": len(model.feature_names),
                "n_training_rows": model.n_training_rows, "n_training_recordings": model.n_training_recordings,
-               "threshold": model.threshold, "training_hash": model.training_hash}
+               "threshold": model.threshold, "training_hash": model.training_hash, "dropped_features": dropped}
     lines = [f"Trained {model.task} model '{model.model_name}' on {model.n_training_rows} windows of "
              f"{model.n_training_recordings} recordings ({len(model.feature_names)} features) -> {path}"]
     if model.threshold is not None:
         lines.append(f"  threshold P(cracked) >= {model.threshold:.4f} for a {args.target_false_alarm_rate:.1%} "
                      f"false-alarm target ({model.info.get('threshold_source')})")
+    if dropped:
+        lines.append(f"  dropped {len(dropped)} feature column(s) with nothing to learn from:")
+        lines += _dropped_lines(dropped)
     emit(summary, args.json, lines)
     return 0
 
@@ -43,6 +54,10 @@ def _cmd_evaluate(args) -> int:
             lines.append(f"  {key:18s} {m[key]:.4g}")
     if m.get("a90_95_note") and m.get("a90_95_m") is None:
         lines.append(f"  a90/95 not available: {m['a90_95_note']}")
+    if result.all_nan_features:
+        n_nan, n_all = len(result.all_nan_features), len(model.feature_names)
+        lines.append(f"  warning: {n_nan} of the model's {n_all} features are all NaN in this table (filled with the "
+                     "training medians): " + ", ".join(result.all_nan_features))
     if args.report:
         lines.append(f"  report written to {summary['report']}")
     emit(summary, args.json, lines)
