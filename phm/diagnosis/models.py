@@ -440,7 +440,7 @@ def train(table: pd.DataFrame, task: str, model: str | None = None, group_col: s
           target_false_alarm_rate: float = 0.01,
           random_state: int = 0) -> TrainedModel:
     """Fit the task's Pipeline on the feature table's usable features (``screen_features``: the
-    non-numeric, all-NaN and constant ones are dropped and listed in ``info["dropped_features"]``);
+    non-numeric and all-NaN ones are dropped and listed in ``info["dropped_features"]``);
     for detection, choose the threshold for the target false-alarm rate from group-aware
     out-of-fold scores. Labels are checked by ``targets`` (a NaN label is an error)."""
     if task not in TASKS:
