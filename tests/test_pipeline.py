@@ -5,19 +5,20 @@ import json
 import pytest
 
 from phm import pipeline as P
+from phm.steps import number
 
 
 @pytest.fixture()
 def counting_kinds():
     calls = []
 
-    @P.register_step("t_source", {"value"}, input_keys=set(), file_keys={"recipe"})
+    @P.register_step("t_source", {"value": number()}, input_keys=set(), file_keys={"recipe"})
     def source(step, inputs, out):
         calls.append(step.name)
         (out / "v.txt").write_text(str(step.settings.get("value")))
         return {"value_file": str(out / "v.txt")}
 
-    @P.register_step("t_double", {"factor"})
+    @P.register_step("t_double", {"factor": number()})
     def double(step, inputs, out):
         calls.append(step.name)
         v = float(open(inputs["input"]["value_file"]).read())

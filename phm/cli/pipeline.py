@@ -22,9 +22,15 @@ def _cmd_run(args) -> int:
 
 def add_run_command(sub) -> None:
     """Add ``run`` to a subparsers object."""
-    r = sub.add_parser("run", help="run a pipeline file (cached steps are skipped)")
+    r = sub.add_parser("run", help="run a pipeline file (cached steps are skipped)",
+                       description="Run a pipeline file's steps in dependency order. A step is skipped when its "
+                                   "settings, files and inputs are unchanged and its outputs are still there with "
+                                   "the checksums recorded in OUTPUT/STEP/step.json; otherwise it reruns, and so "
+                                   "do the steps that read its outputs.")
     r.add_argument("pipeline", metavar="PIPELINE.toml")
-    r.add_argument("--force", action="store_true", help="rerun every step")
+    r.add_argument("--force", action="store_true",
+                   help="rerun every step from an empty step folder (a generate step regenerates its whole "
+                        "dataset instead of keeping the complete recordings)")
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=_cmd_run)
 
