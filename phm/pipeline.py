@@ -140,8 +140,8 @@ def pipeline_from_dict(data: dict, path: Path) -> Pipeline:
             if ref not in steps:
                 _fail(path, f"step '{s.name}'.{k}", f"refers to unknown step {ref!r}; steps are {sorted(steps)}")
     output = Path(data.get("output", f"out/{data.get('name', path.stem)}"))
-    if output.exists() and not output.is_dir():
-        _fail(path, "output", f"value {str(output)!r} exists and is not a directory")
+    if _what_is(path, "output", str(output), output) not in (None, "folder"):
+        _fail(path, "output", f"value {_shown(str(output))} exists and is not a directory")
     return Pipeline(data.get("name", path.stem), path, output, _execution_order(steps, path))
 
 
@@ -186,12 +186,22 @@ def _parse_step(path: Path, i: int, raw: dict, earlier: dict[str, Step]) -> Step
 def _find_file(path: Path, where: str, value: str) -> Path:
     """The file a setting names: relative to the pipeline file's folder, else to the current one."""
     candidates = [Path(value)] if Path(value).is_absolute() else [path.parent / value, Path(value)]
-    for f in candidates:
-        if f.is_file():
+    kinds = [(_what_is(path, where, value, f), f) for f in candidates]
+    for kind, f in kinds:
+        if kind == "file":
             return f
-    if any(f.exists() for f in candidates):
-        _fail(path, where, f"value {value!r} is not a file")
-    _fail(path, where, f"file {value!r} not found (relative to {path.parent} or the current directory)")
+    if any(kind is not None for kind, _ in kinds):
+        _fail(path, where, f"value {_shown(value)} is not a file")
+    _fail(path, where, f"file {_shown(value)} not found (relative to {path.parent} or the current directory)")
+
+
+def _what_is(path: Path, where: str, value: str, p: Path) -> str | None:
+    """What ``p`` (from the setting's ``value``) is: 'file', 'folder', 'other' or None (missing);
+    a name the system refuses is an error."""
+    try:
+        return "file" if p.is_file() else "folder" if p.is_dir() else "other" if p.exists() else None
+    except OSError as exc:
+        _fail(path, where, f"value {_shown(value)} is not a usable path ({exc.strerror})")
 
 
 def _execution_order(steps: dict[str, Step], path: Path) -> list[Step]:

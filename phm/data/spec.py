@@ -4,6 +4,7 @@ and the dotted key, the value and the rule."""
 from __future__ import annotations
 
 import math
+import sys
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -81,7 +82,7 @@ class SpecContext:
                 self.fail(full, value, "must be an integer")
         elif isinstance(value, bool) or not isinstance(value, (int, float)):
             self.fail(full, value, "must be a number")
-        if not math.isfinite(value):
+        if isinstance(value, float) and not math.isfinite(value) or not integer and abs(value) > sys.float_info.max:
             self.fail(full, value, "must be finite")
         if lo is not None and (value <= lo if lo_open else value < lo):
             self.fail(full, value, f"must be {'>' if lo_open else '>='} {lo}{u}")
