@@ -45,12 +45,11 @@ import json
 import re
 import shutil
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, NoReturn
 
-from phm.steps import STEP_KINDS, Setting, StepKind, output_checksum, register_step, sha256_of, string
+from phm.steps import STEP_KINDS, Setting, StepKind, output_checksum, read_toml, register_step, sha256_of, string
 
 __all__ = ["Step", "Pipeline", "load_pipeline", "pipeline_from_dict", "run_pipeline", "step_key", "step_folder",
            "STEP_KINDS", "STEP_NAME", "Setting", "register_step"]
@@ -96,30 +95,11 @@ def _check(path: Path, where: str, setting: Setting, value: Any) -> None:
         _fail(path, where, f"value {_shown(value)} {rule}")
 
 
-def _read_toml(path: Path) -> dict:
-    if not path.exists():
-        raise ValueError(f"{path}: pipeline file not found")
-    if path.is_dir():
-        raise ValueError(f"{path}: is a directory; give a pipeline file (PIPELINE.toml)")
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read the pipeline file ({exc.strerror or exc})") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML ({exc})") from None
-
-
 def load_pipeline(path: str | Path) -> Pipeline:
     """Read and validate a pipeline file (see the module docstring); ValueError naming the file,
     the step, the key, the value and the rule on any problem."""
     path = Path(path)
-    return pipeline_from_dict(_read_toml(path), path)
+    return pipeline_from_dict(read_toml(path, "pipeline")[1], path)
 
 
 def pipeline_from_dict(data: dict, path: Path) -> Pipeline:

@@ -3,7 +3,9 @@ the studies (``register_step`` adds one).
 
 Each kind declares its settings once, where it is registered: setting name -> :class:`Setting`
 (its TOML type and, for numbers, its range; for strings, the allowed values). The pipeline
-loader checks every step against its kind's declaration before any step runs.
+loader checks every step against its kind's declaration before any step runs. The pipeline
+reads its file with ``read_toml``, the reader of recipes and import specs (``phm.data.spec``),
+re-exported here because ``phm.pipeline`` reaches the data room only through its steps.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from typing import Any, Callable, Mapping
 
 from phm.data.generate import generate
 from phm.data.manifest import MANIFEST_NAME
+from phm.data.spec import read_toml
 from phm.diagnosis import TASKS, TrainedModel, evaluate, held_out_conditions, split_by_group, train
 from phm.diagnosis.models import MODEL_SUFFIX, MODELS
 from phm.features import FAMILIES
@@ -29,7 +32,7 @@ from phm.studies.rul import run_rul
 
 
 __all__ = ["STEP_KINDS", "StepKind", "Setting", "register_step", "string", "number", "integer", "boolean", "strings",
-           "values", "output_checksum", "sha256_of"]
+           "values", "output_checksum", "sha256_of", "read_toml"]
 
 #: kind -> (one value, a list of them)
 _WHAT = {"string": ("a non-empty string", "non-empty strings"), "number": ("a finite number", "finite numbers"),

@@ -194,9 +194,10 @@ def written(name: str, data: bytes):
 
 
 @pytest.mark.parametrize("make, words", [
-    (lambda d: d, "is a directory; give a pipeline file"),
+    (lambda d: d, "is a directory, not a pipeline file"),
     (lambda d: d / "missing.toml", "pipeline file not found"),
-    (written("latin1.toml", 'name = "caf\u00e9"\n'.encode("latin-1")), "not UTF-8 text (byte 11: invalid continuation"),
+    (written("latin1.toml", 'name = "caf\u00e9"\n'.encode("latin-1")),
+     "the pipeline is not UTF-8 text (byte 11: b'\\xe9')"),
     (written("broken.toml", b"[[step]\n"), "not valid TOML (Expected ']]'"),
 ])
 def test_a_pipeline_file_that_cannot_be_read_is_named(tmp_path, capsys, make, words):
@@ -208,8 +209,7 @@ def test_a_pipeline_file_that_cannot_be_read_is_named(tmp_path, capsys, make, wo
 def test_a_directory_as_the_pipeline_is_exit_2_without_a_traceback(tmp_path):
     """The real command line, as the trial ran it."""
     r = subprocess.run([sys.executable, "-m", "phm.cli", "run", str(tmp_path)], capture_output=True, text=True)
-    assert (r.returncode, r.stderr) == (2, f"phm run: error: {tmp_path}: is a directory; give a pipeline file "
-                                           "(PIPELINE.toml)\n")
+    assert (r.returncode, r.stderr) == (2, f"phm run: error: {tmp_path}: is a directory, not a pipeline file\n")
 
 
 # --------------------------------------------------------------------------------------
@@ -223,7 +223,8 @@ def test_a_step_whose_output_file_is_missing_or_changed_reruns(table_pipeline, c
     assert code == 0 and statuses(first) == {"features": "ran", "split": "ran"}
     marker = json.loads((out / "split" / "step.json").read_text())
     assert marker["state"] == "done" and set(marker["checksums"]) == {"train_table", "test_table"}
-    assert marker["checksums"]["test_table"] == hashlib.sha256((out / "split" / "test.parquet").read_bytes()).hexdigest()
+    test_bytes = (out / "split" / "test.parquet").read_bytes()
+    assert marker["checksums"]["test_table"] == hashlib.sha256(test_bytes).hexdigest()
     original = (out / "split" / "test.parquet").read_bytes()
     assert statuses(phm_run(capsys, table_pipeline)[1]) == {"features": "cached", "split": "cached"}
 
