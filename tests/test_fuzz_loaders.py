@@ -129,6 +129,14 @@ def test_a_huge_integer_where_a_number_belongs_is_a_named_error():
         recipe_from_dict(doc, "recipe")
 
 
+def test_a_huge_integer_in_a_number_setting_is_a_named_error():
+    """Found by the fuzzer: 10**400 made ``math.isfinite`` raise OverflowError in the schema."""
+    doc = tomllib.loads((ROOT / "pipelines" / "quickstart.toml").read_text())
+    doc["step"][2]["test_fraction"] = 10**400
+    with pytest.raises(ValueError, match=r"step 'split'.test_fraction: value 1000+\.\.\. must be a finite number"):
+        pipeline_from_dict(doc, ROOT / "pipelines" / "quickstart.toml")
+
+
 @pytest.mark.parametrize("key", ["recipe", "output"])
 def test_a_path_the_system_refuses_is_a_named_error(key):
     """Found by the fuzzer: a 300-character file name made ``Path.is_file`` raise OSError."""
