@@ -29,7 +29,6 @@ import hashlib
 import io
 import json
 import math
-import os
 import struct
 import zlib
 from dataclasses import dataclass, field
@@ -43,6 +42,7 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
 from phm.data import schema as S
+from phm.data.files import atomic_write_bytes
 from phm.data.gear_train import GearTrain
 from simulator.version import package_version
 
@@ -540,25 +540,6 @@ def encode_recording(rec: Recording, *, block_samples: int = DEFAULT_BLOCK_SAMPL
 
 def sha256_hex(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
-
-
-def atomic_write_bytes(path, data: bytes) -> None:
-    """Write ``path`` atomically: ``<path>.tmp``, fsync, then ``os.replace``; no partial file is
-    left behind on failure."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except FileNotFoundError:
-            pass
-        raise
 
 
 @dataclass(frozen=True)

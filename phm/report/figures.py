@@ -7,15 +7,22 @@ from pathlib import Path
 
 import numpy as np
 
+from phm.data.files import atomic_write
 from phm.report.html import pyplot
 
 
+#: The file types a figure is written as (by its name's suffix).
+PLOT_SUFFIXES = (".png", ".pdf", ".svg")
+
+
 def _save(fig, path: str | Path) -> Path:
+    """Write the figure atomically (``phm.data.files.atomic_write``), in the format its suffix names."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    pyplot().close(fig)
-    return path
+    try:
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".") or "png"))
+    finally:
+        pyplot().close(fig)
 
 
 def _spectrum_panel(ax, x, sample_rate_hz: float, f_mesh_hz: float, f_sp_hz: float, harmonics: float) -> None:

@@ -9,6 +9,8 @@ import io
 import json
 from pathlib import Path
 
+from phm.data.files import atomic_write
+
 
 def pyplot():
     """``matplotlib.pyplot`` on the Agg backend (files only, no display). Imported here, on
@@ -86,10 +88,7 @@ class HtmlReport:
     def write(self, path: str | Path) -> Path:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(self.render(), encoding="utf-8")
-        tmp.replace(path)
-        return path
+        return atomic_write(path, lambda tmp: tmp.write_text(self.render(), encoding="utf-8"))
 
 
 def _fmt(v) -> str:

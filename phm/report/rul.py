@@ -27,6 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
+from phm.data.files import atomic_write
 from phm.prognosis.metrics import SUMMARY_KEYS
 from phm.report.html import HtmlReport, pyplot
 
@@ -424,10 +425,8 @@ def write_unit_report(pred, path, metrics: dict | None = None, alpha: float = 0.
 
 
 def _write_json(path: Path, data) -> Path:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(jsonable(data), indent=2, allow_nan=False), encoding="utf-8")
-    tmp.replace(path)
-    return path
+    text = json.dumps(jsonable(data), indent=2, allow_nan=False)
+    return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
 # --------------------------------------------------------------------------------------

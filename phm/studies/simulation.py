@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from phm.data.files import atomic_write
 from phm.data.format import from_simulated, write_recording
 from phm.errors import fail
 from phm.report.figures import plot_gearbox, plot_life, plot_recording, plot_stiffness
@@ -26,14 +27,20 @@ from simulator.stiffness import (build_stiffness_tables, iso6336_mesh_stiffness,
 __all__ = ["stiffness_summary", "stiffness_job", "gearbox_job", "ema_job", "life_job", "crack_grow_summary"]
 
 
-def _write_csv(frame, output) -> Path:
-    """The frame as CSV, written atomically (temporary file, then rename)."""
+def _write_csv(frame, output, float_format: str | None = "%.10g") -> Path:
+    """The frame as CSV, written atomically (``phm.data.files.atomic_write``)."""
     out = Path(output)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    frame.to_csv(tmp, index=False, float_format="%.10g")
-    tmp.replace(out)
-    return out
+    return atomic_write(out, lambda tmp: frame.to_csv(tmp, index=False, float_format=float_format))
+
+
+def _check_gearbox_rate(model: GearboxModel, sun_speed_rpm: float, sample_rate_hz: float) -> None:
+    """A bench recording is for the mesh frequency: the sample rate must represent it."""
+    f_mesh = model.frequencies_hz(sun_speed_rpm)["f_mesh_hz"]
+    if sample_rate_hz < 2.0 * abs(f_mesh):
+        fail("gearbox_job.sample_rate_hz", sample_rate_hz,
+             f"Hz must be >= {2.0 * abs(f_mesh):.6g} Hz: twice the mesh frequency {abs(f_mesh):.6g} Hz at "
+             f"{sun_speed_rpm:g} rpm (the highest line a gearbox recording is for)")
 
 
 def stiffness_summary(preset_name: str, crack_depth_m: float | None = None,
@@ -93,6 +100,7 @@ def gearbox_job(preset_name: str, sun_speed_rpm: float, input_torque_nm: float, 
     case = GearboxCase(sun_speed_rpm=sun_speed_rpm, input_torque_nm=input_torque_nm, crack_depth_m=crack_depth_m,
                        temperature_c=temperature_c)
     model = GearboxModel(preset(preset_name), include_losses=include_losses)
+    _check_gearbox_rate(model, sun_speed_rpm, sample_rate_hz)
     result = model.simulate(case, duration_s, sample_rate_hz)
     out = _write_csv(result.to_frame(), output)
     torque = result.signals["output_torque_nm"]
@@ -176,8 +184,7 @@ def life_job(preset_name: str, seed: int, output: str | Path, snapshots: int = 2
         return name
 
     result = simulate_life(scenario, snapshot_fn=snapshot if snapshot_duration_s > 0 else None)
-    traj = out / "trajectory.csv"
-    result.to_frame().to_csv(traj, index=False)
+    traj = _write_csv(result.to_frame(), out / "trajectory.csv", float_format=None)
     summary = life_summary(result)
     summary.update({"output": str(out), "trajectory": str(traj), "snapshots": snap_files})
     if plot:
