@@ -22,7 +22,9 @@ from typing import Any
 import numpy as np
 
 from simulator import gearbox as G
-from simulator.ema import DEFAULT_FIDELITY, ActuatorParameters, actuator_gearbox_model, ema_actuator, simulate_ema
+from simulator.ema import (DEFAULT_FIDELITY, N_EMA_CH, ActuatorParameters, actuator_gearbox_model, ema_actuator,
+                          simulate_ema)
+from simulator.gearbox.model import check_run_bytes, check_temperature
 from simulator.missions import mission as load_mission_by_name
 from simulator.sensors import Measurement, SensorSuite, draw_units, ema_sensors, measure_all
 from simulator.version import package_version
@@ -32,6 +34,12 @@ __all__ = ["Scenario", "Recording", "simulate", "gear_train_of"]
 #: Default ratio of the simulation's output rate to the dataset rate (the sensors' internal
 #: rate): the anti-alias filters, resolver loop and ADC sampling run at this multiple.
 OVERSAMPLING = 2
+
+#: Sample rates a recording may have [Hz]. The lowest: the mesh frequency of the ema actuator
+#: is at most 248 Hz (58 ring teeth x the carrier speed at the motor's 1000 rpm speed limit);
+#: the features use it up to its 4th harmonic and the sidebands around it (~1 kHz), which
+#: sampling represents above 2 kHz. The highest: the sensors' models (anti-alias filters, ADC).
+SAMPLE_RATE_RANGE_HZ = (2000.0, 200000.0)
 
 
 @dataclass(frozen=True)
@@ -61,6 +69,14 @@ class Scenario:
             raise ValueError(f"Scenario.duration_s: value {self.duration_s!r} must be > 0")
         if self.crack_depth_m < 0:
             raise ValueError(f"Scenario.crack_depth_m: value {self.crack_depth_m!r} must be >= 0")
+        check_temperature("Scenario.temperature_c", self.temperature_c)
+        lo, hi = SAMPLE_RATE_RANGE_HZ
+        if not lo <= self.sample_rate_hz <= hi:
+            raise ValueError(f"Scenario.sample_rate_hz: value {self.sample_rate_hz!r} Hz must lie in [{lo:g}, {hi:g}] "
+                             "Hz (below 2 kHz the mesh frequency's harmonics and sidebands are not represented)")
+        if round(self.duration_s * self.sample_rate_hz) < 2:
+            raise ValueError(f"Scenario.duration_s: value {self.duration_s!r} s at {self.sample_rate_hz:g} Hz holds "
+                             "fewer than 2 samples (duration x sample rate >= 2)")
         if self.seed < 0:
             raise ValueError(f"Scenario.seed: value {self.seed!r} must be >= 0")
         if self.fidelity not in G.FIDELITIES:
@@ -125,6 +141,8 @@ def simulate(scenario: Scenario, actuator: ActuatorParameters | None = None, sen
     if any(getattr(x, "sample_rate_hz", scenario.sample_rate_hz) != scenario.sample_rate_hz for x in sensors.sensors):
         sensors = sensors.at_sample_rate(scenario.sample_rate_hz)
     prof = load_mission_by_name(scenario.mission)
+    _check_window(scenario, prof)
+    _check_rate_grid(scenario, actuator)
     seeds = np.random.SeedSequence(scenario.seed).spawn(3)
     unit_seq = seeds[1] if scenario.unit_seed is None else np.random.SeedSequence(scenario.unit_seed).spawn(3)[1]
     fs = scenario.sample_rate_hz
@@ -133,6 +151,9 @@ def simulate(scenario: Scenario, actuator: ActuatorParameters | None = None, sen
     elif model.fidelity != scenario.fidelity:
         raise ValueError(f"model: fidelity {model.fidelity!r} differs from Scenario.fidelity {scenario.fidelity!r}")
     over = scenario.oversampling
+    n_channels = G.n_channels(actuator.gearbox.gear_set.n_planets) + N_EMA_CH
+    check_run_bytes("Scenario.duration_s", scenario.duration_s, fs,
+                    8.0 * scenario.duration_s * over * fs * model.decimation * n_channels)
     result = simulate_ema(actuator, prof, scenario.t_start_s, scenario.duration_s, sample_rate_hz=over * fs,
                           crack_depth_m=scenario.crack_depth_m, temperature_c=scenario.temperature_c,
                           seed=int(seeds[0].generate_state(1)[0]), model=model, planet_channels=False)
@@ -178,6 +199,30 @@ def simulate(scenario: Scenario, actuator: ActuatorParameters | None = None, sen
     }
     return Recording(fs, scenario.t_start_s, meas, truth_dict, conditions, labels, provenance,
                      gear_train_of(actuator))
+
+
+def _check_window(scenario: Scenario, prof) -> None:
+    """The window [t_start_s, t_start_s + duration_s] lies inside the mission."""
+    length = prof.end_s - prof.start_s
+    if scenario.duration_s > length:
+        raise ValueError(f"Scenario.duration_s: value {scenario.duration_s!r} s must be <= {length:g} s: the "
+                         f"length of the mission {scenario.mission!r}")
+    latest = prof.end_s - scenario.duration_s
+    if not prof.start_s <= scenario.t_start_s <= latest:
+        raise ValueError(f"Scenario.t_start_s: value {scenario.t_start_s!r} s must lie in [{prof.start_s:g}, "
+                         f"{latest:g}] s: the mission {scenario.mission!r} lasts {prof.end_s - prof.start_s:g} s "
+                         f"and the window {scenario.duration_s:g} s must fit in it")
+
+
+def _check_rate_grid(scenario: Scenario, actuator: ActuatorParameters) -> None:
+    """The simulation rate (oversampling x sample rate) is a multiple of a quarter of the
+    current-loop rate: whole solver blocks per control period (``simulate_ema``)."""
+    f_ctrl = actuator.control.current_rate_hz
+    step = f_ctrl / G.DECIMATION / scenario.oversampling
+    if abs(scenario.sample_rate_hz / step - round(scenario.sample_rate_hz / step)) > 1e-9:
+        raise ValueError(f"Scenario.sample_rate_hz: value {scenario.sample_rate_hz!r} Hz must be a multiple of "
+                         f"{step:g} Hz (the simulation runs at {scenario.oversampling} x the sample rate, a multiple "
+                         f"of a quarter of the {f_ctrl:g} Hz current loop)")
 
 
 def gear_train_of(actuator: ActuatorParameters) -> dict[str, Any]:

@@ -47,6 +47,10 @@ __all__ = [
     "start_time_s",
     "simulate_gearbox",
     "simulate_gearbox_batch",
+    "TEMPERATURE_RANGE_C",
+    "MAX_RUN_BYTES",
+    "check_temperature",
+    "check_run_bytes",
 ]
 
 #: Output decimation: blocks at 4 x the output rate, then a zero-phase FIR decimation by 4;
@@ -68,6 +72,15 @@ OMEGA_DT = 1.0
 #: (omega dt)^4 / 120 = 2.4 % and its numerical damping ratio about 2 %, far inside the
 #: stability limit 2.83; the in-band output converges (docs/validation.md, "Quasi-static gearbox").
 QS_OMEGA_DT = 1.3
+
+#: Oil (and winding) temperatures the models are used over [C]: the lubricant's ASTM D341
+#: viscosity is extrapolated from its 40 and 100 C catalogue points, sensibly down to the cold
+#: soak of an aircraft (-70 C, above the pour point of a synthetic gear oil) and up to 150 C.
+TEMPERATURE_RANGE_C = (-70.0, 150.0)
+
+#: The largest run accepted: the estimated peak of its float64 arrays (8 bytes per channel of
+#: each solver block, ``n_blocks x n_channels x 8``), 2 GiB.
+MAX_RUN_BYTES = 2 * 2**30
 
 #: Model fidelities (``GearboxModel(fidelity=...)``) and their kernel kinds.
 FIDELITIES = {"full": FULL, "quasi_static": QUASI_STATIC}
@@ -165,6 +178,26 @@ class GearboxCase:
             raise ValueError(f"GearboxCase.input_torque_nm: value {self.input_torque_nm!r} must be finite")
         if self.crack_depth_m < 0:
             raise ValueError(f"GearboxCase.crack_depth_m: value {self.crack_depth_m!r} must be >= 0")
+        check_temperature("GearboxCase.temperature_c", self.temperature_c)
+
+
+def check_temperature(where: str, temperature_c: float) -> None:
+    """``temperature_c`` inside ``TEMPERATURE_RANGE_C`` (ValueError naming ``where``)."""
+    lo, hi = TEMPERATURE_RANGE_C
+    if not lo <= temperature_c <= hi:
+        raise ValueError(f"{where}: value {temperature_c!r} C must lie in [{lo:g}, {hi:g}] C (the range of the "
+                         "lubricant's viscosity model)")
+
+
+def check_run_bytes(where: str, duration_s: float, sample_rate_hz: float, n_bytes: float) -> None:
+    """Refuse a run whose arrays would need more than ``MAX_RUN_BYTES`` (``n_bytes``, an
+    estimate proportional to the duration): the message gives the memory and the longest
+    duration allowed at this sample rate."""
+    if n_bytes > MAX_RUN_BYTES:
+        longest = duration_s * MAX_RUN_BYTES / n_bytes
+        raise ValueError(f"{where}: value {duration_s!r} s at {sample_rate_hz:g} Hz would need {n_bytes / 2**30:.3g} "
+                         f"GiB of arrays; the limit is {MAX_RUN_BYTES / 2**30:g} GiB: at most {longest:.4g} s at "
+                         f"{sample_rate_hz:g} Hz (a shorter duration or a lower sample rate)")
 
 
 @dataclass
@@ -589,8 +622,14 @@ class GearboxModel:
         decimation = self.decimation
         dt, steps_per_block = self.step_layout(sample_rate_hz, decimation, step_s)
         n_out = int(round(duration_s * sample_rate_hz))
+        if n_out < 2:
+            raise ValueError(f"duration_s: value {duration_s!r} s at {sample_rate_hz:g} Hz holds {n_out} output "
+                             "samples; at least 2 are needed (duration x sample rate >= 2)")
         n_settle = int(math.ceil(settle_s * sample_rate_hz))
-        return dt, steps_per_block, decimation, (n_out + n_settle) * decimation, n_settle
+        n_blocks = (n_out + n_settle) * decimation
+        n_bytes = 8.0 * n_blocks * n_channels(self.params.gear_set.n_planets)
+        check_run_bytes("duration_s", duration_s, sample_rate_hz, n_bytes)
+        return dt, steps_per_block, decimation, n_blocks, n_settle
 
     def step_layout(self, sample_rate_hz: float, decimation: int, step_s: float | None = None) -> tuple[float, int]:
         """(solver step, steps per block) for blocks at ``decimation`` x ``sample_rate_hz``: the
