@@ -1,22 +1,49 @@
 """What every ``phm`` command module shares: the argument parser (usage errors exit 2), the
-argument types, the printing of a summary, and the run wrapper that maps errors to exit codes.
+argument types, the printing of a summary, the output targets, and the run wrapper that maps
+errors to exit codes.
 
 Library functions raise :class:`phm.errors.ParameterError` in their own words
-(``run_rul.filter: value 'x' must be one of [...]``); :func:`run` names the option instead
-(``--filter: value 'x' must be one of [...]``): each command's options are looked up by the
-parameter's name (the option's ``dest``), plus the aliases a command sets with
+(``run_rul.filter: value 'x' must be one of [...]``), the simulator a ``ValueError`` naming
+``Class.field``; :func:`run` names the option instead (``--filter: value 'x' must be one of
+[...]``): each command's options are looked up by the parameter's name (the option's
+``dest``), plus the aliases a command sets with
 ``set_defaults(option_names={"n_particles": "--particles"})``.
+
+The one error boundary, :func:`run`: exit 2 for bad input or a bad target (a ValueError; an
+OSError about the user's path: missing, a directory where a file is needed or the reverse,
+read-only, permission denied, no space left), 1 for a failed computation or the environment
+(FloatingPointError, RuntimeError, MemoryError, any other OSError), 130 on Ctrl-C; always one
+line naming the option or path and the cause, never a traceback.
+
+Outputs: a command declares the files and folders it writes
+(``set_defaults(outputs=(Output("output"), Output("plot", suffixes=PLOT_SUFFIXES)))``);
+:func:`run` checks them before the command computes anything: not a directory where a file
+is needed (or the reverse), writable, and an existing file (or a folder with files in it)
+only replaced with ``--overwrite`` (:func:`add_overwrite`).
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import json
+import math
+import re
 import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
 
-from phm.errors import ParameterError
+from phm.data.files import check_output_dir, check_output_file
+from phm.errors import ParameterError, fail
 
-__all__ = ["Parser", "run", "finish", "emit", "number", "positive_float", "non_negative_float", "positive_int", "fraction"]
+__all__ = ["Parser", "run", "finish", "emit", "number", "finite_float", "positive_float", "non_negative_float",
+           "positive_int", "fraction", "Output", "add_overwrite"]
+
+#: OSError numbers that are about the user's input or target (exit 2); any other is the
+#: environment's (exit 1).
+INPUT_ERRNOS = frozenset({errno.ENOENT, errno.ENOTDIR, errno.EISDIR, errno.EEXIST, errno.EACCES, errno.EPERM,
+                          errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.ENAMETOOLONG, errno.ELOOP})
 
 
 class Parser(argparse.ArgumentParser):
@@ -42,6 +69,8 @@ def number(cast, ok, rule):
             value = cast(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"value {text!r} is not {what}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"value {text!r} is not a finite number")
         if not ok(value):
             raise argparse.ArgumentTypeError(f"value {text!r} must be {rule}")
         return value
@@ -49,6 +78,7 @@ def number(cast, ok, rule):
     return parse
 
 
+finite_float = number(float, lambda v: True, "finite")
 positive_float = number(float, lambda v: v > 0, "> 0")
 non_negative_float = number(float, lambda v: v >= 0, ">= 0")
 positive_int = number(int, lambda v: v >= 1, ">= 1")
@@ -67,28 +97,111 @@ def option_names(parser: argparse.ArgumentParser) -> dict[str, str]:
     return names
 
 
-def _option_for(args, exc: ParameterError) -> str | None:
+def _options(args) -> dict[str, str]:
     names = dict(getattr(args, "option_table", {}))
     names.update(getattr(args, "option_names", {}))
-    return names.get(exc.parameter)
+    return names
+
+
+#: The simulator's ValueError: ``Class.field: rest`` or ``field: rest`` (not a file name).
+_NAMED = re.compile(r"^(?:[A-Z][A-Za-z0-9]*\.)?(?P<field>[a-z_][a-z0-9_]*): (?P<rest>.*)$", re.DOTALL)
+
+
+def _message(args, exc: ValueError) -> str:
+    """The error with the option the user typed in place of the library's parameter name."""
+    names = _options(args)
+    if isinstance(exc, ParameterError):
+        option = names.get(exc.parameter)
+        return exc.renamed(option) if option else str(exc)
+    m = _NAMED.match(str(exc))
+    if m and m["field"] in names:
+        return f"{names[m['field']]}: {m['rest']}"
+    return str(exc)
+
+
+def _os_message(exc: OSError) -> str:
+    """``PATH: cause`` (both paths of a rename) in one line."""
+    cause = exc.strerror or str(exc)
+    paths = [str(p) for p in (exc.filename, exc.filename2) if p is not None]
+    return f"{' -> '.join(paths)}: {cause}" if paths else cause
+
+
+def _memory_message(exc: MemoryError) -> str:
+    what = f" ({exc})" if str(exc) else ""
+    return f"out of memory{what}: a shorter duration, a lower sample rate or a smaller input needs less"
 
 
 def run(args) -> int:
-    """Call the parsed command's handler and turn errors into exit codes: bad input
-    (ValueError) 2, a failed computation (FloatingPointError, RuntimeError) 1."""
+    """Check the command's outputs, call its handler and turn every error into an exit code
+    and one line (module docstring): 2 bad input or target, 1 failure, 130 interrupted."""
     name = " ".join(str(getattr(args, k)) for k in ("command", "what", "dataset_command") if getattr(args, k, None))
     try:
+        check_outputs(args)
         return args.func(args)
-    except ParameterError as exc:
-        option = _option_for(args, exc)
-        print(f"phm {name}: error: {exc.renamed(option) if option else exc}", file=sys.stderr)
-        return 2
     except ValueError as exc:
-        print(f"phm {name}: error: {exc}", file=sys.stderr)
+        print(f"phm {name}: error: {_message(args, exc)}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        bad_input = exc.errno in INPUT_ERRNOS
+        print(f"phm {name}: {'error' if bad_input else 'failed'}: {_os_message(exc)}", file=sys.stderr)
+        return 2 if bad_input else 1
+    except MemoryError as exc:
+        print(f"phm {name}: failed: {_memory_message(exc)}", file=sys.stderr)
+        return 1
     except (FloatingPointError, RuntimeError) as exc:
         print(f"phm {name}: failed: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(f"phm {name}: interrupted", file=sys.stderr)
+        return 130
+
+
+@dataclass(frozen=True)
+class Output:
+    """A file (or, with ``folder``, a folder) a command writes, named by the option ``dest``;
+    ``suffixes``: the file types allowed; ``beside(path)``: the files written next to it;
+    ``default(args)``: the target when the option is not given."""
+
+    dest: str
+    folder: bool = False
+    suffixes: tuple[str, ...] = ()
+    beside: Callable[[Path], list[Path]] = lambda path: []
+    default: Callable[[argparse.Namespace], object] = lambda args: None
+
+
+def add_overwrite(parser: argparse.ArgumentParser, what: str) -> None:
+    """The ``--overwrite`` option of a command that writes ``what``."""
+    parser.add_argument("--overwrite", action="store_true",
+                        help=f"replace {what} if it exists (default: refuse, exit 2, and keep the existing files)")
+
+
+def _check_file(out: Output, path: Path, overwrite: bool) -> None:
+    check_output_file(path, where=out.dest)
+    if out.suffixes and path.suffix.lower() not in out.suffixes:
+        fail(out.dest, str(path), f"must end in one of {', '.join(out.suffixes)}")
+    for p in (path, *out.beside(path)):
+        check_output_file(p, where=out.dest)
+        if p.exists() and not overwrite:
+            fail(out.dest, str(path), f"would replace the existing file {p}; pass --overwrite to replace it")
+
+
+def _check_folder(out: Output, path: Path, overwrite: bool) -> None:
+    check_output_dir(path, where=out.dest)
+    if path.is_dir() and any(path.iterdir()) and not overwrite:
+        fail(out.dest, str(path), "is a folder with files in it; pass --overwrite to write into it (files of the "
+                                  "same names are replaced)")
+
+
+def check_outputs(args) -> None:
+    """Every declared output target, before the command computes or writes anything."""
+    for out in getattr(args, "outputs", ()):
+        value = getattr(args, out.dest, None)
+        if value is None:
+            value = out.default(args)
+        if value is None or value is False:
+            continue
+        check = _check_folder if out.folder else _check_file
+        check(out, Path(value), getattr(args, "overwrite", False))
 
 
 def finish(parser: argparse.ArgumentParser) -> None:

@@ -13,7 +13,7 @@ import json
 import sys
 from pathlib import Path
 
-from phm.cli.common import emit, positive_int
+from phm.cli.common import Output, add_overwrite, emit, positive_int
 from phm.data.generate import GenerationError, generate
 from phm.data.importer import import_recordings, load_import_spec
 from phm.data.manifest import Dataset, dataset_summary, export_csv, rebuild_manifest, verify_dataset
@@ -186,7 +186,10 @@ def add_dataset_commands(subparsers) -> argparse.ArgumentParser:
     e = sub.add_parser("export", help="export every recording as plain files")
     e.add_argument("directory", metavar="DIR")
     e.add_argument("--csv", action="store_true", help="one CSV per recording plus recordings.csv (labels, conditions)")
-    e.add_argument("-o", "--output", default=None, metavar="DIR", help="output folder (default DIR/csv)")
+    e.add_argument("-o", "--output", default=None, metavar="DIR",
+                   help="output folder, new or empty (default DIR/csv; see --overwrite)")
+    add_overwrite(e, "the files in a -o folder that is not empty")
     e.add_argument("--json", action="store_true", help="print one JSON object")
-    e.set_defaults(func=_cmd_export)
+    e.set_defaults(func=_cmd_export, outputs=(Output("output", folder=True,
+                                                     default=lambda args: Path(args.directory) / "csv"),))
     return ds

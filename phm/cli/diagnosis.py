@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from phm.cli.common import emit
+from phm.cli.common import Output, add_overwrite, emit
 from phm.diagnosis import TrainedModel, evaluate, select_feature_columns, train
 from phm.features.dataset import table_or_dataset
 from phm.report.evaluation import write_evaluation_report
@@ -58,15 +58,19 @@ def add_diagnosis_commands(sub) -> None:
     t.add_argument("--target-false-alarm-rate", type=float, default=0.01, metavar="P")
     t.add_argument("--feature-columns", nargs="+", default=None, metavar="GLOB",
                    help="train on the feature columns matching these shell patterns only, e.g. '*_snr__1'")
-    t.add_argument("--output", required=True, metavar="MODEL")
+    t.add_argument("--output", required=True, metavar="MODEL", help="model file (and MODEL.json beside it)")
+    add_overwrite(t, "the --output model file")
     t.add_argument("--json", action="store_true")
-    t.set_defaults(func=_cmd_train, option_names={"patterns": "--feature-columns"})
+    t.set_defaults(func=_cmd_train, option_names={"patterns": "--feature-columns"},
+                   outputs=(Output("output", beside=lambda p: [p.with_name(p.name + ".json")]),))
 
     v = sub.add_parser("evaluate", help="evaluate a trained model on held-out data")
     v.add_argument("model", metavar="MODEL")
     v.add_argument("features", metavar="DATASET_OR_FEATURES", help="feature table (.parquet/.csv) or dataset folder")
     v.add_argument("--report", default=None, metavar="FILE.html", help="HTML report (+ .json beside it)")
+    add_overwrite(v, "the --report files")
     v.add_argument("--json", action="store_true")
-    v.set_defaults(func=_cmd_evaluate)
+    v.set_defaults(func=_cmd_evaluate,
+                   outputs=(Output("report", suffixes=(".html",), beside=lambda p: [p.with_suffix(".json")]),))
 
 

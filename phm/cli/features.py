@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import argparse
 
-from phm.cli.common import emit, fraction, non_negative_float, positive_float, positive_int
+from phm.cli.common import Output, add_overwrite, emit, fraction, non_negative_float, positive_float, positive_int
 from phm.features import GearTrain
 from phm.studies.features import feature_table_job
 
@@ -93,6 +93,7 @@ def add_features_commands(subparsers) -> argparse.ArgumentParser:
                     "DATASET/features/ (keyed by the parameters and the manifest), so a rerun is instant.")
     p.add_argument("dataset", metavar="DATASET", help="dataset folder (with manifest.jsonl)")
     p.add_argument("-o", "--output", required=True, metavar="FEATURES.parquet", help="output table (.parquet or .csv)")
+    add_overwrite(p, "the -o table")
     p.add_argument("--window", type=positive_float, default=None, metavar="S",
                    help="analysis window [s] inside each recording (default: the whole recording)")
     p.add_argument("--overlap", type=fraction, default=0.0, metavar="F", help="window overlap fraction in [0, 1)")
@@ -118,5 +119,6 @@ def add_features_commands(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--no-cache", action="store_true", help="neither read nor write DATASET/features/")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=_cmd_features, option_names={"window_s": "--window", "dataset": "DATASET", "output": "-o"})
+    p.set_defaults(func=_cmd_features, option_names={"window_s": "--window", "dataset": "DATASET", "output": "-o"},
+                   outputs=(Output("output"),))
     return p

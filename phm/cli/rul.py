@@ -15,6 +15,7 @@ import argparse
 import json
 from pathlib import Path
 
+from phm.cli.common import Output, add_overwrite
 from phm.studies.rul import DEFAULT_OBSERVE_EVERY, DEFAULT_PARTICLES, DEFAULT_UKF_RUL_SAMPLES, DEFAULT_UNITS, run_rul
 
 __all__ = ["add_rul_commands", "summary_lines"]
@@ -69,7 +70,9 @@ def add_rul_commands(subparsers) -> argparse.ArgumentParser:
                         "synthetically)")
     r.add_argument("--filter", choices=["pf", "ukf", "oracle"], default="pf",
                    help="pf (particle filter, default), ukf, or oracle (the grid-posterior reference)")
-    r.add_argument("--output", required=True, metavar="DIR", help="report folder (fleet.html, units/*.html, JSON)")
+    r.add_argument("--output", required=True, metavar="DIR",
+                   help="report folder (fleet.html, units/*.html, JSON), new or empty (see --overwrite)")
+    add_overwrite(r, "the reports in a --output folder that is not empty")
     r.add_argument("--units", type=int, default=None, metavar="N",
                    help=f"simulate: number of units (default {DEFAULT_UNITS}); dataset: only the first N units")
     r.add_argument("--seed", type=int, default=0, metavar="S", help="root seed (lives, noise, filters; default 0)")
@@ -91,5 +94,6 @@ def add_rul_commands(subparsers) -> argparse.ArgumentParser:
     r.add_argument("--json", action="store_true", help="print one JSON object")
     r.set_defaults(func=_cmd_rul, option_names={"n_particles": "--particles", "measurement_sigma_m": "--measurement-sigma",
                                                 "dataset_dir": "SOURCE", "depth_model_path": "--depth-model",
-                                                "ukf_rul_samples": "--rul-samples"})
+                                                "ukf_rul_samples": "--rul-samples"},
+                   outputs=(Output("output", folder=True),))
     return r

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from phm.cli.common import Parser, emit, non_negative_float, positive_float
+from phm.cli.common import Output, Parser, add_overwrite, emit, finite_float, non_negative_float, positive_float
+from phm.report.figures import PLOT_SUFFIXES
 from phm.studies.simulation import crack_grow_summary, ema_job, gearbox_job, life_job, stiffness_job
-from simulator.api import Scenario
+from simulator.api import SAMPLE_RATE_RANGE_HZ, Scenario
+from simulator.gearbox.model import MAX_RUN_BYTES, TEMPERATURE_RANGE_C
 
 __all__ = ["add_simulate_commands"]
 
@@ -103,6 +105,16 @@ def _cmd_simulate_life(args) -> int:
     return 0
 
 
+#: What ``simulate ema|gearbox`` write: the CSV and the optional figure.
+_CSV_AND_PLOT = (Output("output"), Output("plot", suffixes=PLOT_SUFFIXES))
+_PLOT = (Output("plot", suffixes=PLOT_SUFFIXES),)
+_TEMPERATURE_HELP = (f"oil temperature [C], in [{TEMPERATURE_RANGE_C[0]:g}, {TEMPERATURE_RANGE_C[1]:g}] "
+                     "(the lubricant model's range; default 20)")
+_SIZE_HELP = (f"; duration x sample rate is bounded by the memory of the run (at most "
+              f"{MAX_RUN_BYTES / 2**30:g} GiB of arrays: 8 bytes per channel of each solver block; the error "
+              "says the longest duration allowed)")
+
+
 def add_simulate_commands(sub) -> None:
     """Add ``stiffness``, ``simulate {gearbox,ema,life}`` and ``crack grow`` to a subparsers object."""
     p = sub.add_parser("stiffness", help="mesh stiffness of a preset's gear set (healthy / cracked sun tooth)")
@@ -110,25 +122,29 @@ def add_simulate_commands(sub) -> None:
     p.add_argument("--crack-depth", type=float, default=None, metavar="METRES",
                    help="depth of the root crack on one sun tooth [m]")
     p.add_argument("--method", default="potential_energy", choices=["potential_energy", "kuang_yang"])
-    p.add_argument("--plot", default=None, metavar="FILE.png", help="write the stiffness figure")
+    p.add_argument("--plot", default=None, metavar="FILE.png", help="write the stiffness figure (.png, .pdf, .svg)")
+    add_overwrite(p, "the --plot file")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=_cmd_stiffness, option_names={"crack_depth_m": "--crack-depth"})
+    p.set_defaults(func=_cmd_stiffness, option_names={"crack_depth_m": "--crack-depth"}, outputs=_PLOT)
 
     sim = sub.add_parser("simulate", help="run the bundled simulator")
     sim_sub = sim.add_subparsers(dest="what", required=True, parser_class=Parser)
     g = sim_sub.add_parser("gearbox", help="the gearbox on a bench: torque in, output speed held")
     g.add_argument("--preset", default="thesis", help="parameter preset: thesis or ema (default thesis)")
-    g.add_argument("--sun-speed-rpm", type=float, required=True, metavar="RPM")
-    g.add_argument("--input-torque-nm", type=float, required=True, metavar="T")
+    g.add_argument("--sun-speed-rpm", type=finite_float, required=True, metavar="RPM")
+    g.add_argument("--input-torque-nm", type=finite_float, required=True, metavar="T")
     g.add_argument("--crack-depth", type=non_negative_float, default=0.0, metavar="METRES")
-    g.add_argument("--temperature-c", type=float, default=20.0, metavar="C")
-    g.add_argument("--duration", type=positive_float, required=True, metavar="S")
-    g.add_argument("--sample-rate", type=positive_float, required=True, metavar="HZ")
+    g.add_argument("--temperature-c", type=finite_float, default=20.0, metavar="C", help=_TEMPERATURE_HELP)
+    g.add_argument("--duration", type=positive_float, required=True, metavar="S", help="recorded time [s]" + _SIZE_HELP)
+    g.add_argument("--sample-rate", type=positive_float, required=True, metavar="HZ",
+                   help="output rate [Hz], at least twice the mesh frequency at --sun-speed-rpm")
     g.add_argument("--output", required=True, metavar="FILE.csv")
     g.add_argument("--no-losses", action="store_true", help="switch friction, windage and tare off")
-    g.add_argument("--plot", default=None, metavar="FILE.png", help="traces and output-torque spectrum")
+    g.add_argument("--plot", default=None, metavar="FILE.png", help="traces and output-torque spectrum (.png, .pdf, .svg)")
+    add_overwrite(g, "the --output and --plot files")
     g.add_argument("--json", action="store_true", help="print one JSON object")
-    g.set_defaults(func=_cmd_simulate_gearbox)
+    g.set_defaults(func=_cmd_simulate_gearbox, outputs=_CSV_AND_PLOT,
+                   option_names={"duration_s": "--duration", "sample_rate_hz": "--sample-rate"})
 
     e = sim_sub.add_parser("ema", help="the whole actuator over a mission window, measured by its sensors")
     e.add_argument("--preset", default="ema", help="actuator preset (ema)")
@@ -136,16 +152,22 @@ def add_simulate_commands(sub) -> None:
     e.add_argument("--t-start", type=non_negative_float, default=3361.0, metavar="S",
                    help="mission time of the window's start [s] (default: the approach 0->15 move)")
     e.add_argument("--crack-depth", type=non_negative_float, default=0.0, metavar="METRES")
-    e.add_argument("--temperature-c", type=float, default=20.0, metavar="C")
-    e.add_argument("--duration", type=positive_float, required=True, metavar="S")
-    e.add_argument("--sample-rate", type=positive_float, default=8000.0, metavar="HZ")
+    e.add_argument("--temperature-c", type=finite_float, default=20.0, metavar="C", help=_TEMPERATURE_HELP)
+    e.add_argument("--duration", type=positive_float, required=True, metavar="S",
+                   help="length of the window [s]; it must fit in the mission" + _SIZE_HELP)
+    e.add_argument("--sample-rate", type=positive_float, default=8000.0, metavar="HZ",
+                   help=f"sensor sample rate [Hz] in [{SAMPLE_RATE_RANGE_HZ[0]:g}, {SAMPLE_RATE_RANGE_HZ[1]:g}], a "
+                        "multiple of 2000 (default 8000)")
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--fidelity", choices=("quasi_static", "full"), default="quasi_static",
                    help="gearbox model: quasi-static sun/planet deviations (default) or the full torsional model")
     e.add_argument("--output", required=True, metavar="FILE.csv")
-    e.add_argument("--plot", default=None, metavar="FILE.png", help="currents, speed, torque and spectrum")
+    e.add_argument("--plot", default=None, metavar="FILE.png", help="currents, speed, torque and spectrum (.png, .pdf, .svg)")
+    add_overwrite(e, "the --output and --plot files")
     e.add_argument("--json", action="store_true", help="print one JSON object")
-    e.set_defaults(func=_cmd_simulate_ema, option_names={"crack_depth_m": "--crack-depth"})
+    e.set_defaults(func=_cmd_simulate_ema, outputs=_CSV_AND_PLOT,
+                   option_names={"crack_depth_m": "--crack-depth", "t_start_s": "--t-start", "duration_s": "--duration",
+                                 "sample_rate_hz": "--sample-rate"})
 
     lf = sim_sub.add_parser("life", help="a run-to-failure crack trajectory with sensor snapshots along it")
     lf.add_argument("--preset", default="ema")
@@ -153,10 +175,11 @@ def add_simulate_commands(sub) -> None:
     lf.add_argument("--snapshots", type=int, default=20, help="snapshot recordings along the life (default 20)")
     lf.add_argument("--snapshot-duration", type=non_negative_float, default=0.5, metavar="S",
                     help="length of each snapshot recording [s] (0: trajectory only)")
-    lf.add_argument("--output", required=True, metavar="DIR")
+    lf.add_argument("--output", required=True, metavar="DIR", help="output folder, new or empty (see --overwrite)")
     lf.add_argument("--plot", action="store_true", help="crack depth vs flights (DIR/life.png)")
+    add_overwrite(lf, "the files in a --output folder that is not empty")
     lf.add_argument("--json", action="store_true")
-    lf.set_defaults(func=_cmd_simulate_life)
+    lf.set_defaults(func=_cmd_simulate_life, outputs=(Output("output", folder=True),))
 
     ck = sub.add_parser("crack", help="the crack-growth model on its own")
     ck_sub = ck.add_subparsers(dest="what", required=True, parser_class=Parser)
@@ -165,7 +188,7 @@ def add_simulate_commands(sub) -> None:
     cg.add_argument("--initial-depth", type=positive_float, required=True, metavar="M")
     cg.add_argument("--final-depth", type=positive_float, required=True, metavar="M")
     cg.add_argument("--stress-range-mpa", type=positive_float, required=True, metavar="S")
-    cg.add_argument("--r-ratio", type=float, default=0.0, metavar="R")
+    cg.add_argument("--r-ratio", type=finite_float, default=0.0, metavar="R")
     cg.add_argument("--section-width", type=positive_float, default=None, metavar="M",
                     help="edge-crack section width W (default: the preset sun's ISO root chord s_Fn)")
     cg.add_argument("--preset", default="ema", help="material and tooth of this preset (ema or thesis)")

@@ -297,6 +297,9 @@ def load_recipe(path) -> Recipe:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ValueError(f"{path}: recipe file not found") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not UTF-8 text: byte 0x{exc.object[exc.start]:02x} at offset {exc.start} "
+                         f"({exc.reason}); save the recipe as UTF-8") from None
     except OSError as exc:
         raise ValueError(f"{path}: cannot read the recipe ({exc.strerror or exc})") from None
     try:
