@@ -182,7 +182,8 @@ def _check_file(out: Output, path: Path, overwrite: bool) -> None:
     for p in (path, *out.beside(path)):
         check_output_file(p, where=out.dest)
         if p.exists() and not overwrite:
-            fail(out.dest, str(path), f"would replace the existing file {p}; pass --overwrite to replace it")
+            what = "exists" if p == path else f"would replace the existing file {p} beside it"
+            fail(out.dest, str(path), f"{what}; pass --overwrite to replace it (by default existing files are kept)")
 
 
 def _check_folder(out: Output, path: Path, overwrite: bool) -> None:

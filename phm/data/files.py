@@ -23,7 +23,8 @@ __all__ = ["atomic_write", "atomic_write_bytes", "check_output_file", "check_out
 
 def atomic_write(path, write: Callable[[Path], object]) -> Path:
     """``write(tmp)`` fills ``<path>.tmp``; it is synced to disk and renamed over ``path``. On
-    any failure the temporary is removed and the error raised; ``path`` is left as it was."""
+    any failure the temporary is removed and the error raised (an OSError naming ``path``);
+    ``path`` is left as it was."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     try:
@@ -31,9 +32,11 @@ def atomic_write(path, write: Callable[[Path], object]) -> Path:
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):  # the cleanup never hides the cause
             tmp.unlink()
+        if isinstance(exc, OSError) and exc.errno is not None and exc.filename in (None, str(tmp)):
+            raise OSError(exc.errno, exc.strerror, str(path)) from exc  # the file the caller asked for
         raise
     return path
 
