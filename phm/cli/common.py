@@ -38,7 +38,7 @@ from phm.data.files import check_output_dir, check_output_file
 from phm.errors import ParameterError, fail
 
 __all__ = ["Parser", "run", "finish", "emit", "number", "finite_float", "positive_float", "non_negative_float",
-           "positive_int", "fraction", "Output", "add_overwrite"]
+           "positive_int", "fraction", "Output", "add_overwrite", "check_outputs"]
 
 #: OSError numbers that are about the user's input or target (exit 2); any other is the
 #: environment's (exit 1).
@@ -176,14 +176,13 @@ def add_overwrite(parser: argparse.ArgumentParser, what: str) -> None:
 
 
 def _check_file(out: Output, path: Path, overwrite: bool) -> None:
-    check_output_file(path, where=out.dest)
-    if out.suffixes and path.suffix.lower() not in out.suffixes:
-        fail(out.dest, str(path), f"must end in one of {', '.join(out.suffixes)}")
     for p in (path, *out.beside(path)):
         check_output_file(p, where=out.dest)
         if p.exists() and not overwrite:
             what = "exists" if p == path else f"would replace the existing file {p} beside it"
             fail(out.dest, str(path), f"{what}; pass --overwrite to replace it (by default existing files are kept)")
+    if out.suffixes and path.suffix.lower() not in out.suffixes:
+        fail(out.dest, str(path), f"must end in one of {', '.join(out.suffixes)}")
 
 
 def _check_folder(out: Output, path: Path, overwrite: bool) -> None:
@@ -199,7 +198,7 @@ def check_outputs(args) -> None:
         value = getattr(args, out.dest, None)
         if value is None:
             value = out.default(args)
-        if value is None or value is False:
+        if value is None:
             continue
         check = _check_folder if out.folder else _check_file
         check(out, Path(value), getattr(args, "overwrite", False))

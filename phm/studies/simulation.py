@@ -167,10 +167,12 @@ def life_job(preset_name: str, seed: int, output: str | Path, snapshots: int = 2
              snapshot_duration_s: float = 0.5, plot: bool = False) -> dict:
     """``phm simulate life``: a run-to-failure trajectory (CSV) with ``snapshots`` sensor
     recordings of the approach move along it (MCAP, ``snapshot_duration_s`` long; 0: none)."""
+    if snapshots < 0:
+        fail("life_job.snapshots", snapshots, "must be >= 0")
+    points = tuple(float(x) for x in np.linspace(0.0, 0.95, snapshots)) if snapshots else ()
+    scenario = LifeScenario(preset=preset_name, seed=seed, snapshot_points=points)  # validated before any write
     out = Path(output)
     (out / "snapshots").mkdir(parents=True, exist_ok=True)
-    points = tuple(float(x) for x in np.linspace(0.0, 0.95, snapshots)) if snapshots else ()
-    scenario = LifeScenario(preset=preset_name, seed=seed, snapshot_points=points)
     snap_files = []
 
     def snapshot(depth_m, flight_index, rng):
