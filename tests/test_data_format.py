@@ -27,6 +27,7 @@ from phm.data import (
     write_recording,
 )
 from phm.data import format as F
+from phm.data import files as FILES
 from phm.data.gear_train import GEAR_TRAIN_KEYS, GearTrain
 from phm.data.manifest import entry_from_info, export_csv, read_manifest
 
@@ -236,7 +237,7 @@ def test_failed_write_leaves_no_file(tmp_path, monkeypatch):
     def boom(src, dst):
         raise OSError("disk full")
 
-    monkeypatch.setattr(F.os, "replace", boom)
+    monkeypatch.setattr(FILES.os, "replace", boom)
     with pytest.raises(OSError, match="disk full"):
         write_recording(bench_recording(), tmp_path / "x.mcap")
     assert list(tmp_path.iterdir()) == []

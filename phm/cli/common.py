@@ -172,7 +172,7 @@ class Output:
 def add_overwrite(parser: argparse.ArgumentParser, what: str) -> None:
     """The ``--overwrite`` option of a command that writes ``what``."""
     parser.add_argument("--overwrite", action="store_true",
-                        help=f"replace {what} if it exists (default: refuse, exit 2, and keep the existing files)")
+                        help=f"replace {what} if present (default: refuse with exit 2 and keep the existing files)")
 
 
 def _check_file(out: Output, path: Path, overwrite: bool) -> None:
