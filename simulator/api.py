@@ -38,7 +38,7 @@ OVERSAMPLING = 2
 #: Sample rates a recording may have [Hz]. The lowest: the mesh frequency of the ema actuator
 #: is at most 248 Hz (58 ring teeth x the carrier speed at the motor's 1000 rpm speed limit);
 #: the features use it up to its 4th harmonic and the sidebands around it (~1 kHz), which
-#: sampling represents above 2 kHz. The highest: the sensors' models (anti-alias filters, ADC).
+#: sampling represents above 2 kHz. The highest: the recipes' bound, far above the sensors' bandwidths.
 SAMPLE_RATE_RANGE_HZ = (2000.0, 200000.0)
 
 

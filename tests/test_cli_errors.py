@@ -251,14 +251,16 @@ def _default_sigint():
 
 
 def test_ctrl_c_prints_interrupted_and_exits_130(tmp_path):
-    """SIGINT once the run is under way (past the start-up's ~3 s of CPU): no traceback, no
-    partial output."""
+    """One SIGINT once the run is under way (past the start-up's 3-4.5 s of CPU; the 8 s run
+    takes about as long again). Inside the compiled kernel a Python callback can swallow the
+    KeyboardInterrupt; the command raises it again until it stops. No traceback, no partial
+    output."""
     out = tmp_path / "long.csv"
     cmd = [sys.executable, "-m", "phm.cli", *GEARBOX[:-3], "8", "--sample-rate", "4000", "--output", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
                             preexec_fn=_default_sigint)
     deadline = time.monotonic() + 120
-    while proc.poll() is None and _cpu_seconds(proc.pid) < 5.0 and time.monotonic() < deadline:
+    while proc.poll() is None and _cpu_seconds(proc.pid) < 6.5 and time.monotonic() < deadline:
         time.sleep(0.1)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)

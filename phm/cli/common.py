@@ -24,12 +24,15 @@ only replaced with ``--overwrite`` (:func:`add_overwrite`).
 
 from __future__ import annotations
 
+import _thread
 import argparse
 import errno
 import json
 import math
 import re
+import signal
 import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -131,13 +134,43 @@ def _memory_message(exc: MemoryError) -> str:
     return f"out of memory{what}: a shorter duration, a lower sample rate or a smaller input needs less"
 
 
+class _CtrlC:
+    """While a command runs, Ctrl-C raises KeyboardInterrupt, and again every 0.2 s until the
+    command has stopped: a Python callback inside a compiled (numba) kernel swallows one, and
+    the user's Ctrl-C must not be lost. Left alone where SIGINT is ignored (a background job)."""
+
+    def __enter__(self):
+        self.timer = None
+        self.previous = signal.getsignal(signal.SIGINT)
+        self.active = (self.previous is signal.default_int_handler
+                       and threading.current_thread() is threading.main_thread())
+        if self.active:
+            signal.signal(signal.SIGINT, self._interrupt)
+        return self
+
+    def _interrupt(self, signum, frame):
+        self.timer = threading.Timer(0.2, _thread.interrupt_main)
+        self.timer.daemon = True
+        self.timer.start()
+        raise KeyboardInterrupt
+
+    def __exit__(self, *exc_info):
+        if self.active:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)  # a repeat already on its way is dropped
+            if self.timer is not None:
+                self.timer.cancel()
+            signal.signal(signal.SIGINT, self.previous)
+        return False
+
+
 def run(args) -> int:
     """Check the command's outputs, call its handler and turn every error into an exit code
     and one line (module docstring): 2 bad input or target, 1 failure, 130 interrupted."""
     name = " ".join(str(getattr(args, k)) for k in ("command", "what", "dataset_command") if getattr(args, k, None))
     try:
-        check_outputs(args)
-        return args.func(args)
+        with _CtrlC():
+            check_outputs(args)
+            return args.func(args)
     except ValueError as exc:
         print(f"phm {name}: error: {_message(args, exc)}", file=sys.stderr)
         return 2
