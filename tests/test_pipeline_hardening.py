@@ -197,7 +197,7 @@ def written(name: str, data: bytes):
     (lambda d: d, "is a directory, not a pipeline file"),
     (lambda d: d / "missing.toml", "pipeline file not found"),
     (written("latin1.toml", 'name = "caf\u00e9"\n'.encode("latin-1")),
-     "the pipeline is not UTF-8 text (byte 11: b'\\xe9')"),
+     "not UTF-8 text: byte 0xe9 at offset 11"),
     (written("broken.toml", b"[[step]\n"), "not valid TOML (Expected ']]'"),
 ])
 def test_a_pipeline_file_that_cannot_be_read_is_named(tmp_path, capsys, make, words):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from phm.cli.common import emit
+from phm.cli.common import Output, add_overwrite, emit
 from phm.diagnosis import TrainedModel, evaluate, select_feature_columns, train
 from phm.features.dataset import table_or_dataset
 from phm.report.evaluation import write_evaluation_report
@@ -73,9 +73,11 @@ def add_diagnosis_commands(sub) -> None:
     t.add_argument("--target-false-alarm-rate", type=float, default=0.01, metavar="P")
     t.add_argument("--feature-columns", nargs="+", default=None, metavar="GLOB",
                    help="train on the feature columns matching these shell patterns only, e.g. '*_snr__1'")
-    t.add_argument("--output", required=True, metavar="MODEL")
+    t.add_argument("--output", required=True, metavar="MODEL", help="model file (and MODEL.json beside it)")
+    add_overwrite(t, "the --output model file")
     t.add_argument("--json", action="store_true")
-    t.set_defaults(func=_cmd_train, option_names={"patterns": "--feature-columns"})
+    t.set_defaults(func=_cmd_train, option_names={"patterns": "--feature-columns"},
+                   outputs=(Output("output", beside=lambda p: [p.with_name(p.name + ".json")]),))
 
     v = sub.add_parser("evaluate", help="evaluate a trained model on held-out data")
     v.add_argument("model", metavar="MODEL")
@@ -84,7 +86,9 @@ def add_diagnosis_commands(sub) -> None:
     v.add_argument("--trust-model-file", action="store_true",
                    help="load MODEL even if it is a pickle (joblib) file of the old format: loading a pickle runs "
                         "any code it holds, so only for a file whose origin you trust (docs/user-guide.md)")
+    add_overwrite(v, "the --report files")
     v.add_argument("--json", action="store_true")
-    v.set_defaults(func=_cmd_evaluate, option_names={"path": "MODEL"})
+    v.set_defaults(func=_cmd_evaluate, option_names={"path": "MODEL"},
+                   outputs=(Output("report", suffixes=(".html",), beside=lambda p: [p.with_suffix(".json")]),))
 
 

@@ -27,8 +27,8 @@ def read_toml(path, what: str) -> tuple[str, dict[str, Any]]:
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: the {what} is not UTF-8 text (byte {exc.start}: {raw[exc.start:exc.start + 1]!r})"
-                         ) from None
+        raise ValueError(f"{path}: not UTF-8 text: byte 0x{raw[exc.start]:02x} at offset {exc.start} ({exc.reason}); "
+                         f"save the {what} as UTF-8") from None
     try:
         return text, tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
