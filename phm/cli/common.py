@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Callable
 
 from phm.data.files import check_output_dir, check_output_file
+from phm.data.generate import GenerationInterrupted
 from phm.errors import ParameterError, fail
 
 __all__ = ["Parser", "run", "finish", "emit", "number", "finite_float", "positive_float", "non_negative_float",
@@ -184,6 +185,10 @@ def run(args) -> int:
     except (FloatingPointError, RuntimeError) as exc:
         print(f"phm {name}: failed: {exc}", file=sys.stderr)
         return 1
+    except GenerationInterrupted as stop:  # a dataset generation stopped by SIGINT/SIGTERM, complete files kept
+        done = "" if stop.complete is None else f"; {stop.complete} of {stop.planned} recordings complete"
+        print(f"phm {name}: {stop}{done}; rerun the same command to resume", file=sys.stderr)
+        return stop.exit_code
     except KeyboardInterrupt:
         print(f"phm {name}: interrupted", file=sys.stderr)
         return 130

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from phm.cli.common import Output, add_overwrite, emit, positive_int
-from phm.data.generate import ForeignDataset, GenerationError, GenerationInterrupted, generate
+from phm.data.generate import ForeignDataset, GenerationError, generate
 from phm.data.importer import import_recordings, load_import_spec
 from phm.data.manifest import Dataset, dataset_summary, export_csv, rebuild_manifest, verify_dataset
 
@@ -45,10 +45,6 @@ def _cmd_generate(args) -> int:
         return 1
     except ForeignDataset as exc:
         raise ForeignDataset(exc.value, exc.found, exc.expected, replace="--overwrite") from None
-    except GenerationInterrupted as stop:
-        done = "" if stop.complete is None else f"; {stop.complete} of {stop.planned} recordings complete"
-        print(f"phm dataset generate: {stop}{done}; rerun the same command to resume", file=sys.stderr)
-        return stop.exit_code
     lines = []
     if summary["replaced"]:
         lines.append(f"Replaced {summary['replaced']['dataset']} ({summary['replaced']['recordings_removed']} "

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from phm.data.spec import SpecContext, read_toml
+from simulator.api import SAMPLE_RATE_RANGE_HZ
 from simulator.missions import MISSIONS, mission
 from simulator.params import PRESETS
 from simulator.params import preset as preset_parameters
@@ -314,7 +315,8 @@ def recipe_from_dict(data: dict, where: str = "recipe", source_text: str = "") -
                   ("duration_s", "preview_rate_hz", "block_samples", "fidelity", "oversampling"))
     duration = c.number(rec, "duration_s", "recording", lo=0.0, lo_open=True, hi=3600.0, unit="s")
     sens = c.table(data.get("sensors", {}), "sensors", ("sample_rate_hz", "units"))
-    fs = c.number(sens, "sample_rate_hz", "sensors", 8000.0, lo=1000.0, hi=200000.0, unit="Hz")
+    fs = c.number(sens, "sample_rate_hz", "sensors", 8000.0, lo=SAMPLE_RATE_RANGE_HZ[0], hi=SAMPLE_RATE_RANGE_HZ[1],
+                  unit="Hz")
     if duration * fs < 16:
         c.fail("recording.duration_s", duration, f"s gives {duration * fs:.3g} samples at {fs:g} Hz (at least 16)")
     preview = c.number(rec, "preview_rate_hz", "recording", 1000.0, lo=0.0, hi=fs, unit="Hz")

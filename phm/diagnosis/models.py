@@ -22,6 +22,7 @@ from sklearn.model_selection import GroupKFold
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 
+from phm.data.files import atomic_write, atomic_write_bytes
 from phm.errors import fail
 from simulator.version import package_version
 
@@ -312,14 +313,11 @@ class TrainedModel:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = self.metadata()
-        tmp = path.with_name(path.name + ".tmp")
-        skops.io.dump({"format": MODEL_FORMAT, "metadata": meta, "pipeline": self.pipeline}, tmp,
-                      compression=zipfile.ZIP_DEFLATED)
-        tmp.replace(path)
-        sidecar = path.with_name(path.name + ".json")
-        tmp = sidecar.with_name(sidecar.name + ".tmp")
-        tmp.write_text(json.dumps({"format": MODEL_FORMAT, **meta}, indent=2, default=str))
-        tmp.replace(sidecar)
+        atomic_write(path, lambda tmp: skops.io.dump({"format": MODEL_FORMAT, "metadata": meta,
+                                                      "pipeline": self.pipeline}, tmp,
+                                                     compression=zipfile.ZIP_DEFLATED))
+        atomic_write_bytes(path.with_name(path.name + ".json"),
+                           json.dumps({"format": MODEL_FORMAT, **meta}, indent=2, default=str).encode())
         return path
 
     @classmethod
