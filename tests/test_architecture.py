@@ -40,6 +40,7 @@ RULES: list[tuple[str, tuple[str, ...]]] = [
     ("phm.steps", ("phm.steps", "phm.studies", *DOMAIN, "phm.errors", "simulator")),
     ("phm.pipeline", ("phm.pipeline", "phm.steps", "phm.errors", VERSION)),
     ("phm.cli", ("phm",  "simulator")),
+    ("phm.__main__", ("phm.cli",)),
     ("phm", (VERSION,)),
 ]
 

@@ -2,6 +2,6 @@
 
 import sys
 
-from phm.cli import main
+from phm.__main__ import main
 
 sys.exit(main())
