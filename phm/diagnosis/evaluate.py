@@ -46,7 +46,12 @@ def held_out_conditions(table: pd.DataFrame, column: str, held_out) -> tuple[pd.
 
 @dataclass
 class PodResult:
-    """Hit/miss POD, logit(P) = b0 + b1 ln(a) (MIL-HDBK-1823A section 7.2, logit link)."""
+    """Hit/miss POD, logit(P) = b0 + b1 ln(a) (MIL-HDBK-1823A section 7.2, logit link).
+
+    ``b0``/``b1`` are set whenever the fit succeeded (the curve ``pod`` over ``depth_grid_m``,
+    the crack depths of the data); ``a90_m`` and ``a90_95_m`` only where they lie within the
+    data (never beyond ``largest_depth_tested_m``); ``note`` says in plain words what was or
+    was not found, and why."""
 
     b0: float | None
     b1: float | None
@@ -55,34 +60,66 @@ class PodResult:
     a90_m: float | None
     a90_95_m: float | None
     note: str
+    largest_depth_tested_m: float | None = None
     depth_grid_m: np.ndarray = field(default_factory=lambda: np.array([]))
     pod: np.ndarray = field(default_factory=lambda: np.array([]))
     pod_lower95: np.ndarray = field(default_factory=lambda: np.array([]))
+    #: the cracked samples the fit saw: depth and hit (1) or miss (0)
+    depth_m: np.ndarray = field(default_factory=lambda: np.array([]))
+    hit: np.ndarray = field(default_factory=lambda: np.array([]))
+
+    @property
+    def fitted(self) -> bool:
+        """Whether there is a POD curve to show."""
+        return self.b1 is not None
+
+
+def _mm(depth_m: float) -> str:
+    return f"{depth_m * 1e3:.3g} mm"
+
+
+def _why_no_fit(a: np.ndarray, h: np.ndarray) -> str | None:
+    """Why the hit/miss data cannot support a POD curve (None if they can). A 1-D logit fit has
+    no maximum-likelihood estimate when a depth separates the hits from the misses (complete
+    separation, or quasi-complete: they meet at one depth only): its slope grows without bound."""
+    if h.min() == h.max():
+        return (f"all {'hits' if h[0] else 'misses'}: every one of the {a.size} cracked samples ({_mm(a.min())} to "
+                f"{_mm(a.max())}) was {'detected' if h[0] else 'missed'}, so the data cannot show how detection "
+                "changes with depth: no POD curve")
+    if np.unique(a).size < 3:
+        return f"the cracked samples have only {np.unique(a).size} distinct depths; a POD curve needs at least 3"
+    deepest_miss, shallowest_hit = a[h == 0].max(), a[h == 1].min()
+    if shallowest_hit > deepest_miss:
+        return (f"perfect separation: every crack of {_mm(shallowest_hit)} and deeper was detected and every crack "
+                f"of {_mm(deepest_miss)} and shallower was missed, so the data cannot show how fast POD rises in "
+                "that gap: no POD curve and no a90/95 (more depths in the gap would give one)")
+    if shallowest_hit == deepest_miss:
+        at = a == deepest_miss
+        return (f"quasi-complete separation: every crack deeper than {_mm(deepest_miss)} was detected and every "
+                f"shallower one missed; hits and misses meet only at {_mm(deepest_miss)} ({int(h[at].sum())} of "
+                f"{int(at.sum())} detected there), so the fitted slope grows without bound: no POD curve and no "
+                "a90/95 (more depths around that one would give one)")
+    if a[h == 1].max() <= a[h == 0].min():
+        return "POD does not increase with depth: every detected crack is shallower than every missed one"
+    return None
 
 
 def pod_hit_miss(depth_m, hit) -> PodResult:
     """Fit the hit/miss POD curve by maximum likelihood and give a90 and its one-sided 95 %
     upper confidence bound a90/95 from the Wald (delta-method) variance of ln(a90) — the
-    approximation MIL-HDBK-1823A accepts beside the likelihood-ratio bound. Returns None values
-    with the reason in ``note`` when the fit is not possible (one outcome only, fewer than 3
-    distinct depths, perfect separation, or a non-increasing curve)."""
+    approximation MIL-HDBK-1823A accepts beside the likelihood-ratio bound. Without a fit (one
+    outcome only, fewer than 3 distinct depths, separated data, a slope <= 0) every value is
+    None and ``note`` says why; a90 or a90/95 beyond the deepest crack tested is not
+    extrapolated: it is None and ``note`` says "not reached"."""
     a = np.asarray(depth_m, dtype=float)
     h = np.asarray(hit, dtype=float)
     keep = a > 0
     a, h = a[keep], h[keep]
-    empty = PodResult(None, None, None, None, None, None, "")
     if a.size == 0:
-        empty.note = "no cracked samples"
-        return empty
-    if h.min() == h.max():
-        empty.note = f"all {'hits' if h[0] else 'misses'}: POD cannot be fitted (depths {a.min():.3g}-{a.max():.3g} m)"
-        return empty
-    if np.unique(a).size < 3:
-        empty.note = "fewer than 3 distinct crack depths"
-        return empty
-    if a[h == 1].min() > a[h == 0].max():
-        empty.note = (f"perfect separation: every miss ({a[h == 0].max():.3g} m and shallower) is shallower than "
-                      f"every hit ({a[h == 1].min():.3g} m and deeper); a90/95 lies in that gap")
+        return PodResult(None, None, None, None, None, None, "no cracked samples: there is no POD to fit")
+    empty = PodResult(None, None, None, None, None, None, "", float(a.max()), depth_m=a, hit=h)
+    empty.note = _why_no_fit(a, h) or ""
+    if empty.note:
         return empty
     x = np.log(a)
 
@@ -99,20 +136,36 @@ def pod_hit_miss(depth_m, hit) -> PodResult:
     p = special.expit(b0 + b1 * x)
     w = p * (1 - p)
     info = np.array([[w.sum(), (w * x).sum()], [(w * x).sum(), (w * x * x).sum()]])
-    if not res.success and res.status != 2 or b1 <= 0 or np.linalg.cond(info) > 1e12:
-        empty.note = f"fit failed or POD not increasing with depth (b1 = {b1:.3g})"
+    if not res.success and res.status != 2 or np.linalg.cond(info) > 1e12:
+        empty.note = f"the hit/miss logit fit did not converge ({res.message}): no POD curve"
         return empty
-    cov = np.linalg.inv(info)
+    if b1 <= 0:
+        empty.note = f"POD does not increase with depth (fitted slope b1 = {b1:.3g} <= 0): no POD curve"
+        return empty
+    return _pod_from_fit(float(b0), float(b1), np.linalg.inv(info), a, h)
+
+
+def _pod_from_fit(b0: float, b1: float, cov: np.ndarray, a: np.ndarray, h: np.ndarray) -> PodResult:
+    """The curve over the tested depths, a50, a90 and a90/95 (None beyond the deepest crack)."""
     logit90 = math.log(9.0)
     ln_a90 = (logit90 - b0) / b1
     g = np.array([-1.0 / b1, -(logit90 - b0) / b1**2])
     se = math.sqrt(max(float(g @ cov @ g), 0.0))
-    grid = np.geomspace(a.min() / 2, a.max() * 2, 200)
+    a90, a90_95, deepest = math.exp(ln_a90), math.exp(ln_a90 + 1.645 * se), float(a.max())
+    grid = np.geomspace(a.min(), deepest, 200)
     lg = np.log(grid)
     z = b0 + b1 * lg
     se_z = np.sqrt(np.maximum(cov[0, 0] + 2 * lg * cov[0, 1] + lg**2 * cov[1, 1], 0.0))
-    return PodResult(float(b0), float(b1), cov, math.exp(-b0 / b1), math.exp(ln_a90), math.exp(ln_a90 + 1.645 * se),
-                     "hit/miss logit fit, Wald 95 % bound", grid, special.expit(z), special.expit(z - 1.645 * se_z))
+    if a90_95 <= deepest:
+        note = (f"hit/miss logit fit over {a.size} cracked samples ({_mm(a.min())} to {_mm(deepest)}), "
+                f"Wald 95 % bound: a90/95 = {_mm(a90_95)}")
+    else:
+        note = (f"not reached: the 95 % bound of a90 lies beyond the deepest crack tested ({_mm(deepest)}); "
+                + (f"a90 = {_mm(a90)}" if a90 <= deepest else "a90 itself lies beyond it too")
+                + f" (hit/miss logit fit over {a.size} cracked samples)")
+    return PodResult(b0, b1, cov, math.exp(-b0 / b1), a90 if a90 <= deepest else None,
+                     a90_95 if a90_95 <= deepest else None, note, deepest, grid, special.expit(z),
+                     special.expit(z - 1.645 * se_z), a, h)
 
 
 def false_alarm_upper_bound(n_alarms: int, n_healthy: int, confidence: float = 0.95) -> float | None:
@@ -187,7 +240,8 @@ def evaluate(model: TrainedModel, table: pd.DataFrame, group_col: str = "recordi
                    "false_alarm_rate_upper95": false_alarm_upper_bound(fp, fp + tn),
                    "n_healthy": tn + fp, "n_cracked": tp + fn,
                    "detection_rate": tp / (tp + fn) if tp + fn else None,
-                   "a90_95_m": pod.a90_95_m, "a90_95_note": pod.note, "a90_m": pod.a90_m, "a50_m": pod.a50_m}
+                   "a90_95_m": pod.a90_95_m, "a90_95_note": pod.note, "largest_depth_tested_m": pod.largest_depth_tested_m,
+                   "a90_m": pod.a90_m, "a50_m": pod.a50_m}
         if by is not None and by in table:
             metrics["by_condition"] = _by_condition(table, y, pred, by)
         return EvaluationResult("detection", len(table), n_rec, metrics,

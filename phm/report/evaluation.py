@@ -28,7 +28,7 @@ def write_evaluation_report(result, model, path: str | Path, title: str | None =
                   "False alarms among the healthy and detections among the cracked rows of each condition")
     if result.roc and result.roc["fpr"]:
         rep.heading("ROC")
-        fig, ax = plt.subplots(figsize=(5, 5))
+        fig, ax = plt.subplots(figsize=(5, 5), constrained_layout=True)
         ax.plot(result.roc["fpr"], result.roc["tpr"], lw=1.5, label=f"AUC {result.metrics['roc_auc']:.3f}")
         ax.plot([0, 1], [0, 1], "k:", lw=0.8)
         far = result.metrics.get("false_alarm_rate")
@@ -41,7 +41,7 @@ def write_evaluation_report(result, model, path: str | Path, title: str | None =
     if result.confusion is not None:
         rep.heading("Confusion matrix")
         cm = np.asarray(result.confusion)
-        fig, ax = plt.subplots(figsize=(4.5, 4))
+        fig, ax = plt.subplots(figsize=(4.5, 4), constrained_layout=True)
         ax.imshow(cm, cmap="Blues")
         for (i, j), v in np.ndenumerate(cm):
             ax.text(j, i, str(v), ha="center", va="center", color="white" if v > cm.max() / 2 else "black")
@@ -52,21 +52,33 @@ def write_evaluation_report(result, model, path: str | Path, title: str | None =
         ax.set_xlabel("predicted class")
         ax.set_ylabel("true class")
         rep.figure(fig, "Confusion matrix (rows: truth, columns: prediction)")
-    pod = result.pod
-    if pod is not None:
+    if result.pod is not None:
         rep.heading("Probability of detection")
-        if pod.a90_95_m is not None:
-            fig, ax = plt.subplots(figsize=(6, 4))
-            ax.semilogx(pod.depth_grid_m * 1e3, pod.pod, label="POD (hit/miss fit)")
-            ax.semilogx(pod.depth_grid_m * 1e3, pod.pod_lower95, "--", label="95 % lower bound")
-            ax.axhline(0.9, color="k", lw=0.5)
-            ax.axvline(pod.a90_95_m * 1e3, color="C3", lw=0.8, label=f"a90/95 = {pod.a90_95_m * 1e3:.3f} mm")
-            ax.set_xlabel("crack depth [mm]")
-            ax.set_ylabel("probability of detection")
-            ax.legend()
-            rep.figure(fig, "POD versus crack depth, MIL-HDBK-1823A hit/miss analysis")
-        rep.paragraph(pod.note, note=True)
+        if result.pod.fitted:
+            rep.figure(_pod_figure(plt, result.pod), "POD versus crack depth over the depths tested, "
+                       "MIL-HDBK-1823A hit/miss analysis (points: the held-out windows, hit = 1, miss = 0)")
+        rep.paragraph(result.pod.note, note=True)
     html_path = rep.write(path)
     json_path = path.with_suffix(".json")
     json_path.write_text(json.dumps(result.to_dict(), indent=2, default=str))
     return {"html": html_path, "json": json_path}
+
+
+def _pod_figure(plt, pod):
+    """The fitted POD curve and its 95 % lower bound over the depths tested, the hits and misses,
+    the 90 % line, and a90/95 where it was reached."""
+    fig, ax = plt.subplots(figsize=(6, 4), constrained_layout=True)
+    ax.semilogx(pod.depth_grid_m * 1e3, pod.pod, label="POD (hit/miss fit)")
+    ax.semilogx(pod.depth_grid_m * 1e3, pod.pod_lower95, "--", label="95 % lower bound")
+    ax.plot(pod.depth_m * 1e3, pod.hit, "|", color="0.4", ms=8, label="hits (1) and misses (0)")
+    ax.axhline(0.9, color="k", lw=0.5)
+    if pod.a90_95_m is not None:
+        ax.axvline(pod.a90_95_m * 1e3, color="C3", lw=0.8, label=f"a90/95 = {pod.a90_95_m * 1e3:.3f} mm")
+    else:
+        ax.set_title(f"a90/95 not reached within the deepest crack tested ({pod.largest_depth_tested_m * 1e3:.3g} mm)",
+                     fontsize=9)
+    ax.set_xlabel("crack depth [mm]")
+    ax.set_ylabel("probability of detection")
+    ax.set_ylim(-0.05, 1.05)
+    ax.legend(fontsize=8)
+    return fig
