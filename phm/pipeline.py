@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, NoReturn
 
+from phm.report.headline import headline_numbers
 from phm.steps import STEP_KINDS, Setting, StepKind, output_checksum, read_toml, register_step, sha256_of, string
 
 __all__ = ["Step", "Pipeline", "load_pipeline", "pipeline_from_dict", "run_pipeline", "step_key", "step_folder",
@@ -295,7 +296,8 @@ def _prepare_folder(folder: Path, marker: dict | None, key: str, force: bool) ->
 
 def run_pipeline(pipeline: Pipeline, force: bool = False, echo: Callable[[str], None] = print) -> dict:
     """Run the steps in order, skipping those whose cached outputs are current (module
-    docstring); ``force`` reruns every step from an empty folder."""
+    docstring); ``force`` reruns every step from an empty folder. The summary's ``headline``
+    holds, per step that has them, its headline numbers (``phm.report.headline``)."""
     ids: dict[str, str] = {}
     results: dict[str, dict] = {}
     summary = {"pipeline": pipeline.name, "output": str(pipeline.output), "steps": []}
@@ -328,4 +330,6 @@ def run_pipeline(pipeline: Pipeline, force: bool = False, echo: Callable[[str], 
         results[step.name] = outputs
         ids[step.name] = _digest({"key": key, "checksums": checksums})
     summary["reports"] = [o for s in summary["steps"] for k, o in s["outputs"].items() if k.endswith("report")]
+    summary["headline"] = {s["name"]: headline_numbers(s["outputs"]) for s in summary["steps"]
+                           if headline_numbers(s["outputs"])}
     return summary

@@ -26,6 +26,7 @@ from phm.diagnosis.models import MODEL_SUFFIX, MODELS
 from phm.features import FAMILIES
 from phm.features.dataset import dataset_features, read_feature_table, write_feature_table
 from phm.report.evaluation import write_evaluation_report
+from phm.report.headline import headline_numbers, headline_rows
 from phm.report.html import HtmlReport
 from phm.studies.fleet import FILTERS
 from phm.studies.rul import run_rul
@@ -247,25 +248,25 @@ def rul_step(step, inputs, out: Path) -> dict:
         kw["depth_model"] = inputs["depth_model"]["model"]
     source = inputs["input"]["dataset"] if "input" in inputs else s.get("source", "simulate")
     summary = run_rul(source, s.get("filter", "pf"), out, **kw)
-    return {"rul_report": summary["report"], **{k: summary.get(k) for k in (
-        "alpha_lambda_pass_fraction", "prognostic_horizon_median_fraction", "n_units")}}
+    return {"rul_report": summary["report"], **headline_numbers(summary)}
 
 
 @register_step("report", {"title": string()}, input_keys={"evaluation", "rul"}, outputs={"index_report"})
 def report_step(step, inputs, out: Path) -> dict:
-    """An index page linking the pipeline's reports, with their headline numbers."""
+    """An index page linking the pipeline's reports, each with its headline numbers in plain
+    words and units (``phm.report.headline``)."""
     rep = HtmlReport(step.settings.get("title", "Pipeline reports"))
-    rows = []
-    for key, label in (("evaluation", "Detector evaluation"), ("rul", "Remaining useful life")):
+    for key, label, link_key in (("evaluation", "Detector evaluation", "evaluation_report"),
+                                 ("rul", "Remaining useful life", "rul_report")):
         if key in inputs:
-            res = inputs[key]
-            link = res.get("evaluation_report") or res.get("rul_report")
-            rel = os.path.relpath(link, out)
-            rows.append({"report": label, "file": rel,
-                         **{k: v for k, v in res.items() if not str(k).endswith(("report", "json"))}})
-            rep.link(label, rel)
-    rep.heading("Headline numbers")
-    rep.table(rows)
+            rep.heading(f"{label}: headline numbers")
+            rep.link(f"{label} report", os.path.relpath(inputs[key][link_key], out))
+            rows = headline_rows(headline_numbers(inputs[key]))
+            if rows:
+                rep.table(rows)
+            else:
+                rep.paragraph(f"The step '{step.inputs[key]}' recorded no headline numbers (its outputs predate "
+                              "them: rerun it with phm run --force).", note=True)
     path = rep.write(out / "index.html")
     return {"index_report": str(path)}
 
@@ -313,6 +314,5 @@ def evaluate_step(step, inputs, out: Path) -> dict:
     model = TrainedModel.load(model_file, trust_model_file=s.get("trust_model_file", False))
     result = evaluate(model, _table(table))
     paths = write_evaluation_report(result, model, out / "evaluation.html")
-    return {"evaluation_report": str(paths["html"]), "evaluation_json": str(paths["json"]), **{
-        k: v for k, v in result.to_dict().items() if k in ("roc_auc", "false_alarm_rate", "detection_rate",
-                                                              "a90_95_m", "n_recordings")}}
+    return {"evaluation_report": str(paths["html"]), "evaluation_json": str(paths["json"]),
+            **headline_numbers(result.to_dict())}

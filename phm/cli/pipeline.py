@@ -6,6 +6,7 @@ import sys
 
 from phm.cli.common import emit
 from phm.pipeline import load_pipeline, run_pipeline
+from phm.report.headline import headline_rows
 
 __all__ = ["add_run_command"]
 
@@ -16,6 +17,9 @@ def _cmd_run(args) -> int:
     summary = run_pipeline(pipe, force=args.force, echo=echo)
     lines = [f"Pipeline '{pipe.name}' finished; outputs in {pipe.output}"]
     lines += [f"  report: {r}" for r in summary["reports"]]
+    for name, numbers in summary["headline"].items():
+        lines.append(f"Headline numbers of step '{name}':")
+        lines += [f"  {row['what it measures']}: {row['value']}" for row in headline_rows(numbers)]
     emit(summary, args.json, lines)
     return 0
 
