@@ -78,6 +78,14 @@ def _amplitude_spectrum(x, fs):
     return np.fft.rfftfreq(len(x), 1 / fs), spec
 
 
+def _excerpt_title(shown_s: float, duration_s: float) -> str:
+    """What the time traces show of the run (the spectrum always uses all of it)."""
+    if shown_s >= duration_s:
+        return f"time traces: the whole {duration_s:.3g} s run"
+    return (f"time traces: the first {shown_s:.3g} s of the {duration_s:.3g} s run (about ten fault periods "
+            "1/f_sp); the spectrum uses the whole run")
+
+
 def plot_gearbox(result, path: str | Path) -> Path:
     """Output torque, sun speed and accelerations over time, and the output-torque spectrum
     with the mesh harmonics and the sun-fault comb marked."""
@@ -96,6 +104,7 @@ def plot_gearbox(result, path: str | Path) -> Path:
     axes[2].plot(t[show], s["planet_accel_rad_s2_1"][show], lw=0.6, label="planet 1")
     axes[2].set_ylabel("angular acceleration [rad/s2]")
     axes[2].set_xlabel("time [s]")
+    axes[0].set_title(_excerpt_title(t[show][-1], t[-1]), fontsize=9)
     axes[2].legend(fontsize=8)
     _spectrum_panel(axes[3], s["output_torque_nm"], result.sample_rate_hz, result.f_mesh_hz, result.f_sp_hz, 4.5)
     c = result.case

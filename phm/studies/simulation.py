@@ -81,13 +81,15 @@ def stiffness_summary(preset_name: str, crack_depth_m: float | None = None,
 
 def stiffness_job(preset_name: str, crack_depth_m: float | None = None, method: str = "potential_energy",
                   plot: str | Path | None = None) -> dict:
-    """``phm stiffness``: the summary, and the stiffness figure if ``plot`` names a file."""
+    """``phm stiffness``: the summary, and the stiffness figure if ``plot`` names a file (the
+    quarter depths of the critical depth and the requested one; a quarter depth within 5 % of
+    the critical depth of the requested one is left out, so no two legend entries read alike)."""
     summary, tables = stiffness_summary(preset_name, crack_depth_m, method)
     if plot:
         q = summary["critical_crack_depth_m"]
-        depths = [d for d in tables.crack_depths_m[1:] if crack_depth_m is None or d != crack_depth_m]
+        depths = [d for d in tables.crack_depths_m[1:] if not crack_depth_m or abs(d - crack_depth_m) >= 0.05 * q]
         if crack_depth_m:
-            depths.append(crack_depth_m)
+            depths.append(crack_depth_m)  # last: the mesh panels show it
         plot_stiffness(tables, depths, plot, title=f"{preset_name} preset (critical depth {q * 1e3:.2f} mm)")
         summary["plot"] = str(plot)
     return summary
