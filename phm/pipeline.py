@@ -49,8 +49,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, NoReturn
 
-from phm.report.headline import headline_numbers
-from phm.steps import STEP_KINDS, Setting, StepKind, output_checksum, read_toml, register_step, sha256_of, string
+from phm.steps import (STEP_KINDS, Setting, StepKind, headline_numbers, output_checksum, read_toml, register_step,
+                       sha256_of, string)
 
 __all__ = ["Step", "Pipeline", "load_pipeline", "pipeline_from_dict", "run_pipeline", "step_key", "step_folder",
            "STEP_KINDS", "STEP_NAME", "Setting", "register_step"]
@@ -297,7 +297,7 @@ def _prepare_folder(folder: Path, marker: dict | None, key: str, force: bool) ->
 def run_pipeline(pipeline: Pipeline, force: bool = False, echo: Callable[[str], None] = print) -> dict:
     """Run the steps in order, skipping those whose cached outputs are current (module
     docstring); ``force`` reruns every step from an empty folder. The summary's ``headline``
-    holds, per step that has them, its headline numbers (``phm.report.headline``)."""
+    holds, per step that has them, its headline numbers (``phm.steps.headline_numbers``)."""
     ids: dict[str, str] = {}
     results: dict[str, dict] = {}
     summary = {"pipeline": pipeline.name, "output": str(pipeline.output), "steps": []}

@@ -5,7 +5,9 @@ Each kind declares its settings once, where it is registered: setting name -> :c
 (its TOML type and, for numbers, its range; for strings, the allowed values). The pipeline
 loader checks every step against its kind's declaration before any step runs. The pipeline
 reads its file with ``read_toml``, the reader of recipes and import specs (``phm.data.spec``),
-re-exported here because ``phm.pipeline`` reaches the data room only through its steps.
+re-exported here because ``phm.pipeline`` reaches the data room only through its steps; so is
+``headline_numbers`` (``phm.report.headline``), the numbers of a step's outputs that the
+pipeline's summary carries.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from phm.studies.rul import run_rul
 
 
 __all__ = ["STEP_KINDS", "StepKind", "Setting", "register_step", "string", "number", "integer", "boolean", "strings",
-           "values", "output_checksum", "sha256_of", "read_toml"]
+           "values", "output_checksum", "sha256_of", "read_toml", "headline_numbers"]
 
 #: kind -> (one value, a list of them)
 _WHAT = {"string": ("a non-empty string", "non-empty strings"), "number": ("a finite number", "finite numbers"),
