@@ -71,7 +71,8 @@ def _table(n_rec=40, windows=6, seed=0):
     rng = np.random.default_rng(seed)
     depths = np.where(np.arange(n_rec) % 3 == 0, 0.0, rng.uniform(0.1e-3, 1.2e-3, n_rec))
     return pd.DataFrame([{"recording_id": f"r{r:03d}", "label_crack_depth_m": depths[r],
-                          "iq__fsp_amp__a": 1e3 * depths[r] + rng.normal(0, 0.15), "torque__rms__nm": rng.normal(1, 0.1)}
+                          "iq__fsp_amp__a": 1e3 * depths[r] + rng.normal(0, 0.15),
+                          "torque__rms__nm": rng.normal(1, 0.1)}
                          for r in range(n_rec) for _ in range(windows)])
 
 
@@ -173,8 +174,10 @@ name = "reports"
 kind = "report"
 evaluation = "evaluation"
 """)
-    run = lambda *a: subprocess.run([sys.executable, "-m", "phm.cli", "run", str(tmp_path / "p.toml"), *a],  # noqa: E731
-                                    capture_output=True, text=True, timeout=300)
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "phm.cli", "run", str(tmp_path / "p.toml"), *args],
+                              capture_output=True, text=True, timeout=300)
+
     out = run("--json")
     assert out.returncode == 0, out.stderr[-3000:]
     headline = json.loads(out.stdout)["headline"]

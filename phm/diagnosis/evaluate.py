@@ -240,7 +240,8 @@ def evaluate(model: TrainedModel, table: pd.DataFrame, group_col: str = "recordi
                    "false_alarm_rate_upper95": false_alarm_upper_bound(fp, fp + tn),
                    "n_healthy": tn + fp, "n_cracked": tp + fn,
                    "detection_rate": tp / (tp + fn) if tp + fn else None,
-                   "a90_95_m": pod.a90_95_m, "a90_95_note": pod.note, "largest_depth_tested_m": pod.largest_depth_tested_m,
+                   "a90_95_m": pod.a90_95_m, "a90_95_note": pod.note,
+                   "largest_depth_tested_m": pod.largest_depth_tested_m,
                    "a90_m": pod.a90_m, "a50_m": pod.a50_m}
         if by is not None and by in table:
             metrics["by_condition"] = _by_condition(table, y, pred, by)

@@ -39,13 +39,16 @@ def _spectrum_panel(ax, x, sample_rate_hz: float, f_mesh_hz: float, f_sp_hz: flo
     ax.set_ylabel("output torque amplitude [N m]")
 
 
-def plot_stiffness(tables, crack_depths_m, path: str | Path, title: str = "") -> Path:
-    """Pair stiffness (healthy and cracked) and both meshes of every planet over one carrier
-    revolution in rigid-body rotation (sun angle relative to the carrier = (z_r/z_s) theta_c)."""
+def plot_stiffness(tables, crack_depths_m, path: str | Path, title: str = "",
+                   mesh_depth_m: float | None = None) -> Path:
+    """Pair stiffness (healthy and at each of ``crack_depths_m``, in ascending order) and both
+    meshes of every planet over one carrier revolution in rigid-body rotation (sun angle
+    relative to the carrier = (z_r/z_s) theta_c), the sun mesh with the crack ``mesh_depth_m``
+    (default: the deepest of ``crack_depths_m``)."""
     plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(9, 10), constrained_layout=True)
     xi = np.linspace(0.0, tables.contact_ratio_sun_planet, 600)
-    for depth in [0.0, *crack_depths_m]:
+    for depth in [0.0, *sorted(crack_depths_m)]:
         label = "healthy" if depth == 0 else f"crack {depth * 1e3:.2f} mm"
         axes[0].plot(xi, tables.sun_planet_pair(xi, depth) / 1e8, label=label)
     axes[0].set_xlabel("mesh cycle of the pair from its start of contact  xi [-]")
@@ -55,7 +58,7 @@ def plot_stiffness(tables, crack_depths_m, path: str | Path, title: str = "") ->
 
     theta_c = np.linspace(0.0, 2 * math.pi, 20000)
     phi = theta_c * tables.z_ring / tables.z_sun
-    depth = crack_depths_m[-1] if len(crack_depths_m) else 0.0
+    depth = mesh_depth_m if mesh_depth_m is not None else max(crack_depths_m, default=0.0)
     for n in range(tables.n_planets):
         axes[1].plot(np.degrees(theta_c), tables.sun_planet_mesh(phi, n, depth) / 1e8,
                      lw=0.8, label=f"planet {n + 1}")

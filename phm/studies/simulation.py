@@ -88,9 +88,9 @@ def stiffness_job(preset_name: str, crack_depth_m: float | None = None, method: 
     if plot:
         q = summary["critical_crack_depth_m"]
         depths = [d for d in tables.crack_depths_m[1:] if not crack_depth_m or abs(d - crack_depth_m) >= 0.05 * q]
-        if crack_depth_m:
-            depths.append(crack_depth_m)  # last: the mesh panels show it
-        plot_stiffness(tables, depths, plot, title=f"{preset_name} preset (critical depth {q * 1e3:.2f} mm)")
+        plot_stiffness(tables, depths + [crack_depth_m] if crack_depth_m else depths, plot,
+                       title=f"{preset_name} preset (critical depth {q * 1e3:.2f} mm)",
+                       mesh_depth_m=crack_depth_m or None)
         summary["plot"] = str(plot)
     return summary
 
