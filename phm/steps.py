@@ -258,14 +258,14 @@ def report_step(step, inputs, out: Path) -> dict:
     """An index page linking the pipeline's reports, each with its headline numbers in plain
     words and units (``phm.report.headline``)."""
     rep = HtmlReport(step.settings.get("title", "Pipeline reports"))
+    rep.heading("Headline numbers")
     for key, label, link_key in (("evaluation", "Detector evaluation", "evaluation_report"),
                                  ("rul", "Remaining useful life", "rul_report")):
         if key in inputs:
-            rep.heading(f"{label}: headline numbers")
             rep.link(f"{label} report", os.path.relpath(inputs[key][link_key], out))
             rows = headline_rows(headline_numbers(inputs[key]))
             if rows:
-                rep.table(rows)
+                rep.table(rows, f"{label}: step '{step.inputs[key]}'")
             else:
                 rep.paragraph(f"The step '{step.inputs[key]}' recorded no headline numbers (its outputs predate "
                               "them: rerun it with phm run --force).", note=True)

@@ -186,7 +186,9 @@ evaluation = "evaluation"
     assert {"roc_auc", "false_alarm_rate", "false_alarm_rate_upper95", "detection_rate", "a90_95_m",
             "largest_depth_tested_m", "n_recordings"} <= set(ev)
     index = (tmp_path / "out" / "reports" / "index.html").read_text()
-    assert "Detector evaluation: headline numbers" in index and "<td></td>" not in index
+    assert "<h2>Headline numbers</h2>" in index
+    assert "<caption>Detector evaluation: step &#x27;evaluation&#x27;</caption>" in index
+    assert "<td></td>" not in index
     for row in headline_rows(ev):
         assert row["what it measures"].replace("'", "&#x27;") in index
     text = run().stdout  # cached: prints the same numbers
