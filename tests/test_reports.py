@@ -102,6 +102,7 @@ def test_evaluation_report_shows_the_pod_curve_or_says_why_not(detector, case, t
     paths = write_evaluation_report(dataclasses.replace(result, pod=pod), model, tmp_path / "eval.html")
     html = paths["html"].read_text()
     assert "<h2>Probability of detection</h2>" in html and pod.note in html
+    assert "<h2>Headline numbers</h2>" in html and "area under the ROC curve" in html
     assert (POD_CAPTION in html) == (case != "separated")
     if case == "not reached":
         assert "not reached: the 95 % bound of a90 lies beyond the deepest crack tested (0.7 mm)" in html

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from phm.report.headline import headline_rows
 from phm.report.html import HtmlReport, pyplot
 
 
@@ -18,8 +19,11 @@ def write_evaluation_report(result, model, path: str | Path, title: str | None =
     rep.paragraph(f"Model trained on {model.n_training_rows} windows of {model.n_training_recordings} recordings "
                   f"(training table {model.training_hash}, package {model.package_version}); evaluated on "
                   f"{result.n_rows} windows of {result.n_recordings} recordings not used in training.")
-    rep.heading("Numbers")
     numbers = result.to_dict()
+    if headline_rows(numbers):
+        rep.heading("Headline numbers")
+        rep.table(headline_rows(numbers))
+    rep.heading("Numbers")
     by_condition = numbers.pop("by_condition", None)
     rep.table(numbers)
     if by_condition:
