@@ -144,7 +144,8 @@ def test_headline_rows_state_every_number_in_words_and_units():
                   "(alpha-lambda pass)"] == "75.0 % of 4 units"
     assert values["predictions whose 90 % credible interval holds the true RUL (coverage)"] == \
         "88.0 % of the predictions"
-    assert any(v == "0.62 of the prediction span" for v in values.values())
+    assert values["prognostic horizon: share of the prediction span, up to failure, with RUL predictions within "
+                  "+/-20 % of the truth"] == "0.62 (median over units)"
 
 
 def test_phm_run_prints_the_headline_numbers_and_the_index_shows_them(tmp_path):

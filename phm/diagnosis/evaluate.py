@@ -84,14 +84,14 @@ def _why_no_fit(a: np.ndarray, h: np.ndarray) -> str | None:
     separation, or quasi-complete: they meet at one depth only): its slope grows without bound."""
     if h.min() == h.max():
         return (f"all {'hits' if h[0] else 'misses'}: every one of the {a.size} cracked samples ({_mm(a.min())} to "
-                f"{_mm(a.max())}) was {'detected' if h[0] else 'missed'}, so the data cannot show how detection "
+                f"{_mm(a.max())}) was {'detected' if h[0] else 'missed'}; the data cannot show how detection "
                 "changes with depth: no POD curve")
     if np.unique(a).size < 3:
         return f"the cracked samples have only {np.unique(a).size} distinct depths; a POD curve needs at least 3"
     deepest_miss, shallowest_hit = a[h == 0].max(), a[h == 1].min()
     if shallowest_hit > deepest_miss:
         return (f"perfect separation: every crack of {_mm(shallowest_hit)} and deeper was detected and every crack "
-                f"of {_mm(deepest_miss)} and shallower was missed, so the data cannot show how fast POD rises in "
+                f"of {_mm(deepest_miss)} and shallower was missed; the data cannot show how fast POD rises in "
                 "that gap: no POD curve and no a90/95 (more depths in the gap would give one)")
     if shallowest_hit == deepest_miss:
         at = a == deepest_miss

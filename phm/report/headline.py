@@ -33,7 +33,7 @@ def _a90_95(n: dict) -> str:
     deepest = n.get("largest_depth_tested_m")
     if note.startswith("not reached") and deepest is not None:
         return f"not reached: beyond the deepest crack tested ({deepest * 1e3:.3g} mm)"
-    return f"no estimate ({note.split(':')[0]})" if note else "no estimate"
+    return f"no estimate ({note.split(';')[0]})" if note else "no estimate"
 
 
 def _false_alarms(n: dict) -> str:
@@ -52,8 +52,13 @@ def _alpha_lambda_name(n: dict) -> str:
 def _horizon_name(n: dict) -> str:
     alpha = n.get("alpha")
     within = f"+/-{100 * alpha:g} %" if alpha is not None else "the alpha bounds"
-    return (f"prognostic horizon: the part of the prediction span, ending at failure, in which the RUL predictions "
-            f"lie within {within} of the truth (median over units)")
+    return (f"prognostic horizon: share of the prediction span, up to failure, with RUL predictions within {within} "
+            "of the truth")
+
+
+def _horizon(n: dict) -> str:
+    ph = n["prognostic_horizon_median_fraction"]
+    return "not reached" if ph is None else f"{ph:.2f} (median over units)"
 
 
 def _coverage_name(n: dict) -> str:
@@ -73,9 +78,7 @@ _ROWS = {
     "n_recordings": ("held-out recordings evaluated", lambda n: str(n["n_recordings"])),
     "alpha_lambda_pass_fraction": (_alpha_lambda_name, lambda n: _percent(n["alpha_lambda_pass_fraction"])
                                    + _of(n.get("n_units")) + " units"),
-    "prognostic_horizon_median_fraction": (_horizon_name, lambda n: "not reached" if n[
-        "prognostic_horizon_median_fraction"] is None else f"{n['prognostic_horizon_median_fraction']:.2f} of the "
-                                                             "prediction span"),
+    "prognostic_horizon_median_fraction": (_horizon_name, _horizon),
     "coverage": (_coverage_name, lambda n: _percent(n["coverage"]) + " of the predictions"),
 }
 
