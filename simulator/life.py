@@ -910,7 +910,7 @@ def crack_grow_summary(law: str, initial_depth_m: float, final_depth_m: float, s
         if not (isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0.0):
             _fail(name, x, "must be a finite number > 0 (m)")
     if not final_depth_m > initial_depth_m:
-        _fail("final_depth_m", final_depth_m, f"must exceed initial_depth_m {initial_depth_m!r}")
+        _fail("final_depth_m", final_depth_m, f"must exceed the initial depth {initial_depth_m!r} m")
     if not (isinstance(stress_range_mpa, (int, float)) and math.isfinite(stress_range_mpa) and stress_range_mpa >= 0):
         _fail("stress_range_mpa", stress_range_mpa, "must be a finite number >= 0 (MPa)")
     if not (isinstance(r_ratio, (int, float)) and math.isfinite(r_ratio) and r_ratio < 1.0):
@@ -920,7 +920,7 @@ def crack_grow_summary(law: str, initial_depth_m: float, final_depth_m: float, s
     elif not (isinstance(section_width_m, (int, float)) and math.isfinite(section_width_m) and section_width_m > 0):
         _fail("section_width_m", section_width_m, "must be a finite number > 0 (m)")
     if not final_depth_m < section_width_m:
-        _fail("final_depth_m", final_depth_m, f"must be below section_width_m {section_width_m!r}")
+        _fail("final_depth_m", final_depth_m, f"must be below the section width {section_width_m:.6g} m")
     material = CrackGrowthMaterial.ema() if preset == "ema" else CrackGrowthMaterial.thesis()
     res = crack.cycles_to_grow(float(initial_depth_m), float(final_depth_m), float(stress_range_mpa) * 1e6,
                                float(r_ratio), material, float(section_width_m), law, GEOMETRY["tada"])

@@ -51,7 +51,7 @@ def test_stiffness_readable_output():
     [
         (("stiffness", "--preset", "ema", "--crack-depth", "0.1"), "--crack-depth: value 0.1 m must lie in"),
         (("stiffness", "--preset", "nope"), "preset: value 'nope'"),
-        (("stiffness", "--crack-depth", "abc"), "invalid float value"),
+        (("stiffness", "--crack-depth", "abc"), "--crack-depth: value 'abc' is not a number"),
     ],
 )
 def test_bad_input_exits_2_with_a_clear_message(args, words):

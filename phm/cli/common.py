@@ -42,7 +42,7 @@ from phm.data.generate import GenerationInterrupted
 from phm.errors import ParameterError, fail
 
 __all__ = ["Parser", "run", "finish", "emit", "number", "finite_float", "positive_float", "non_negative_float",
-           "positive_int", "fraction", "Output", "add_overwrite", "check_outputs"]
+           "positive_int", "non_negative_int", "fraction", "Output", "add_overwrite", "check_outputs"]
 
 #: OSError numbers that are about the user's input or target (exit 2); any other is the
 #: environment's (exit 1).
@@ -50,10 +50,34 @@ INPUT_ERRNOS = frozenset({errno.ENOENT, errno.ENOTDIR, errno.EISDIR, errno.EEXIS
                           errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.ENAMETOOLONG, errno.ELOOP})
 
 
+#: argparse's own messages about one argument, and the same in the one error format
+#: (``--option: value V must ...``).
+_ARGPARSE_MESSAGES = (
+    (re.compile(r"^argument (?:\S+/)?(?P<option>\S+): invalid choice: (?P<value>.+) \(choose from (?P<choices>.+)\)$",
+                re.DOTALL), "{option}: value {value} must be one of {choices}"),
+    (re.compile(r"^argument (?:\S+/)?(?P<option>\S+): invalid int value: (?P<value>.+)$", re.DOTALL),
+     "{option}: value {value} is not an integer"),
+    (re.compile(r"^argument (?:\S+/)?(?P<option>\S+): invalid float value: (?P<value>.+)$", re.DOTALL),
+     "{option}: value {value} is not a number"),
+    (re.compile(r"^argument (?:\S+/)?(?P<option>\S+): (?P<rest>.+)$", re.DOTALL), "{option}: {rest}"),
+)
+
+
+def _usage_message(message: str) -> str:
+    """argparse's message about an argument in the one error format (the option first, as the
+    user types it); other messages (missing or unknown arguments) as they are."""
+    for pattern, form in _ARGPARSE_MESSAGES:
+        m = pattern.match(message)
+        if m:
+            return form.format(**m.groupdict())
+    return message
+
+
 class Parser(argparse.ArgumentParser):
     def error(self, message):
+        """Usage, then ``phm COMMAND: error: --option: value V must ...``; exit 2."""
         self.print_usage(sys.stderr)
-        self.exit(2, f"phm: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {_usage_message(message)}\n")
 
 
 def emit(summary: dict, as_json: bool, lines: list[str]) -> None:
@@ -86,6 +110,7 @@ finite_float = number(float, lambda v: True, "finite")
 positive_float = number(float, lambda v: v > 0, "> 0")
 non_negative_float = number(float, lambda v: v >= 0, ">= 0")
 positive_int = number(int, lambda v: v >= 1, ">= 1")
+non_negative_int = number(int, lambda v: v >= 0, ">= 0")
 fraction = number(float, lambda v: 0.0 <= v < 1.0, "in [0, 1)")
 
 

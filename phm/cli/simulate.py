@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from phm.cli.common import Output, Parser, add_overwrite, emit, finite_float, non_negative_float, positive_float
+from phm.cli.common import (Output, Parser, add_overwrite, emit, finite_float, non_negative_float, non_negative_int,
+                            positive_float)
 from phm.report.figures import PLOT_SUFFIXES
 from phm.studies.simulation import crack_grow_summary, ema_job, gearbox_job, life_job, stiffness_job
 from simulator.api import SAMPLE_RATE_RANGE_HZ, Scenario
@@ -109,89 +110,134 @@ def _cmd_simulate_life(args) -> int:
 _CSV_AND_PLOT = (Output("output"), Output("plot", suffixes=PLOT_SUFFIXES))
 _PLOT = (Output("plot", suffixes=PLOT_SUFFIXES),)
 _TEMPERATURE_HELP = (f"oil temperature [C], in [{TEMPERATURE_RANGE_C[0]:g}, {TEMPERATURE_RANGE_C[1]:g}] "
-                     "(the lubricant model's range; default 20)")
+                     "(the lubricant model's range; default: %(default)g)")
 _SIZE_HELP = (f"; duration x sample rate is bounded by the memory of the run (at most "
               f"{MAX_RUN_BYTES / 2**30:g} GiB of arrays: 8 bytes per channel of each solver block; the error "
               "says the longest duration allowed)")
+_PRESET_HELP = "parameter preset: ema (the flap actuator's gearbox) or thesis (default: %(default)s)"
+_CRACK_HELP = ("depth of the root crack on sun tooth 0 [m], from 0 to the preset's critical depth (`phm stiffness` "
+               "prints it; default: %(default)g, healthy)")
+_JSON_HELP = "print one JSON object instead of the readable summary"
 
 
-def add_simulate_commands(sub) -> None:
-    """Add ``stiffness``, ``simulate {gearbox,ema,life}`` and ``crack grow`` to a subparsers object."""
+def _add_stiffness_command(sub) -> None:
     p = sub.add_parser("stiffness", help="mesh stiffness of a preset's gear set (healthy / cracked sun tooth)")
-    p.add_argument("--preset", default="thesis", help="parameter preset: thesis or ema (default thesis)")
-    p.add_argument("--crack-depth", type=float, default=None, metavar="METRES",
-                   help="depth of the root crack on one sun tooth [m]")
-    p.add_argument("--method", default="potential_energy", choices=["potential_energy", "kuang_yang"])
-    p.add_argument("--plot", default=None, metavar="FILE.png", help="write the stiffness figure (.png, .pdf, .svg)")
+    p.add_argument("--preset", default="ema", help=_PRESET_HELP)
+    p.add_argument("--crack-depth", type=finite_float, default=None, metavar="METRES",
+                   help="depth of the root crack on one sun tooth [m], from 0 to the critical depth (default: none, "
+                        "the healthy mesh only)")
+    p.add_argument("--method", default="potential_energy", choices=["potential_energy", "kuang_yang"],
+                   help="tooth stiffness model: potential-energy integration or the Kuang & Yang fit "
+                        "(default: %(default)s)")
+    p.add_argument("--plot", default=None, metavar="FILE.png",
+                   help="write the stiffness figure (.png, .pdf, .svg; default: no figure)")
     add_overwrite(p, "the --plot file")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true", help=_JSON_HELP)
     p.set_defaults(func=_cmd_stiffness, option_names={"crack_depth_m": "--crack-depth"}, outputs=_PLOT)
 
-    sim = sub.add_parser("simulate", help="run the bundled simulator")
-    sim_sub = sim.add_subparsers(dest="what", required=True, parser_class=Parser)
-    g = sim_sub.add_parser("gearbox", help="the gearbox on a bench: torque in, output speed held")
-    g.add_argument("--preset", default="thesis", help="parameter preset: thesis or ema (default thesis)")
-    g.add_argument("--sun-speed-rpm", type=finite_float, required=True, metavar="RPM")
-    g.add_argument("--input-torque-nm", type=finite_float, required=True, metavar="T")
-    g.add_argument("--crack-depth", type=non_negative_float, default=0.0, metavar="METRES")
-    g.add_argument("--temperature-c", type=finite_float, default=20.0, metavar="C", help=_TEMPERATURE_HELP)
-    g.add_argument("--duration", type=positive_float, required=True, metavar="S", help="recorded time [s]" + _SIZE_HELP)
-    g.add_argument("--sample-rate", type=positive_float, required=True, metavar="HZ",
-                   help="output rate [Hz], at least twice the mesh frequency at --sun-speed-rpm")
-    g.add_argument("--output", required=True, metavar="FILE.csv")
-    g.add_argument("--no-losses", action="store_true", help="switch friction, windage and tare off")
-    g.add_argument("--plot", default=None, metavar="FILE.png", help="traces and output-torque spectrum (.png, .pdf, .svg)")
-    add_overwrite(g, "the --output and --plot files")
-    g.add_argument("--json", action="store_true", help="print one JSON object")
-    g.set_defaults(func=_cmd_simulate_gearbox, outputs=_CSV_AND_PLOT,
-                   option_names={"duration_s": "--duration", "sample_rate_hz": "--sample-rate"})
 
+def _add_gearbox_command(sim_sub) -> None:
+    g = sim_sub.add_parser("gearbox", help="the gearbox on a bench: torque in, output speed held")
+    g.add_argument("--preset", default="ema", help=_PRESET_HELP)
+    g.add_argument("--sun-speed-rpm", type=finite_float, required=True, metavar="RPM",
+                   help="sun (input) shaft speed [rpm] (required)")
+    g.add_argument("--input-torque-nm", type=finite_float, required=True, metavar="T",
+                   help="torque on the sun (input) shaft [N m] (required)")
+    g.add_argument("--crack-depth", type=non_negative_float, default=0.0, metavar="METRES", help=_CRACK_HELP)
+    g.add_argument("--temperature-c", type=finite_float, default=20.0, metavar="C", help=_TEMPERATURE_HELP)
+    g.add_argument("--duration", type=positive_float, required=True, metavar="S",
+                   help="recorded time [s] (required)" + _SIZE_HELP)
+    g.add_argument("--sample-rate", type=positive_float, required=True, metavar="HZ",
+                   help="output rate [Hz], at least twice the mesh frequency at --sun-speed-rpm (required)")
+    g.add_argument("--output", required=True, metavar="FILE.csv", help="signals CSV, one row per sample (required)")
+    g.add_argument("--no-losses", action="store_true",
+                   help="switch friction, windage and tare off (default: losses on)")
+    g.add_argument("--plot", default=None, metavar="FILE.png",
+                   help="traces and output-torque spectrum (.png, .pdf, .svg; default: no figure)")
+    add_overwrite(g, "the --output and --plot files")
+    g.add_argument("--json", action="store_true", help=_JSON_HELP)
+    g.set_defaults(func=_cmd_simulate_gearbox, outputs=_CSV_AND_PLOT,
+                   option_names={"crack_depth_m": "--crack-depth", "duration_s": "--duration",
+                                 "sample_rate_hz": "--sample-rate"})
+
+
+def _add_ema_command(sim_sub) -> None:
     e = sim_sub.add_parser("ema", help="the whole actuator over a mission window, measured by its sensors")
-    e.add_argument("--preset", default="ema", help="actuator preset (ema)")
-    e.add_argument("--mission", default="ema_flight", help="mission profile name (datasets/missions)")
+    e.add_argument("--preset", default="ema", help="actuator preset: ema, the only one (default: %(default)s)")
+    e.add_argument("--mission", default="ema_flight",
+                   help="mission profile name, a file of datasets/missions (default: %(default)s)")
     e.add_argument("--t-start", type=non_negative_float, default=3361.0, metavar="S",
-                   help="mission time of the window's start [s] (default: the approach 0->15 move)")
-    e.add_argument("--crack-depth", type=non_negative_float, default=0.0, metavar="METRES")
+                   help="mission time of the window's start [s] (default: %(default)g, the approach 0->15 move)")
+    e.add_argument("--crack-depth", type=non_negative_float, default=0.0, metavar="METRES", help=_CRACK_HELP)
     e.add_argument("--temperature-c", type=finite_float, default=20.0, metavar="C", help=_TEMPERATURE_HELP)
     e.add_argument("--duration", type=positive_float, required=True, metavar="S",
-                   help="length of the window [s]; it must fit in the mission" + _SIZE_HELP)
+                   help="length of the window [s], which must fit in the mission (required)" + _SIZE_HELP)
     e.add_argument("--sample-rate", type=positive_float, default=8000.0, metavar="HZ",
                    help=f"sensor sample rate [Hz] in [{SAMPLE_RATE_RANGE_HZ[0]:g}, {SAMPLE_RATE_RANGE_HZ[1]:g}], a "
-                        "multiple of 2000 (default 8000)")
-    e.add_argument("--seed", type=int, default=0)
+                        "multiple of 2000 (default: %(default)g)")
+    e.add_argument("--seed", type=non_negative_int, default=0, metavar="N",
+                   help="the unit's seed: gusts, sensor errors and noise (default: %(default)s)")
     e.add_argument("--fidelity", choices=("quasi_static", "full"), default="quasi_static",
-                   help="gearbox model: quasi-static sun/planet deviations (default) or the full torsional model")
-    e.add_argument("--output", required=True, metavar="FILE.csv")
-    e.add_argument("--plot", default=None, metavar="FILE.png", help="currents, speed, torque and spectrum (.png, .pdf, .svg)")
+                   help="gearbox model: quasi-static sun/planet deviations or the full torsional model "
+                        "(default: %(default)s)")
+    e.add_argument("--output", required=True, metavar="FILE.csv",
+                   help="sensor and truth channels CSV, one row per sample (required)")
+    e.add_argument("--plot", default=None, metavar="FILE.png",
+                   help="currents, speed, torque and spectrum (.png, .pdf, .svg; default: no figure)")
     add_overwrite(e, "the --output and --plot files")
-    e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.add_argument("--json", action="store_true", help=_JSON_HELP)
     e.set_defaults(func=_cmd_simulate_ema, outputs=_CSV_AND_PLOT,
                    option_names={"crack_depth_m": "--crack-depth", "t_start_s": "--t-start", "duration_s": "--duration",
                                  "sample_rate_hz": "--sample-rate"})
 
+
+def _add_life_command(sim_sub) -> None:
     lf = sim_sub.add_parser("life", help="a run-to-failure crack trajectory with sensor snapshots along it")
-    lf.add_argument("--preset", default="ema")
-    lf.add_argument("--seed", type=int, default=0, help="the unit (material scatter, flights, sensors)")
-    lf.add_argument("--snapshots", type=int, default=20, help="snapshot recordings along the life (default 20)")
+    lf.add_argument("--preset", default="ema", help=_PRESET_HELP)
+    lf.add_argument("--seed", type=non_negative_int, default=0, metavar="N",
+                    help="the unit: material scatter, flights, sensors (default: %(default)s)")
+    lf.add_argument("--snapshots", type=non_negative_int, default=20, metavar="N",
+                    help="snapshot recordings along the life (default: %(default)s)")
     lf.add_argument("--snapshot-duration", type=non_negative_float, default=0.5, metavar="S",
-                    help="length of each snapshot recording [s] (0: trajectory only)")
-    lf.add_argument("--output", required=True, metavar="DIR", help="output folder, new or empty (see --overwrite)")
-    lf.add_argument("--plot", action="store_true", help="crack depth vs flights (DIR/life.png)")
+                    help="length of each snapshot recording [s] (0: trajectory only; default: %(default)g)")
+    lf.add_argument("--output", required=True, metavar="DIR",
+                    help="output folder, new or empty (see --overwrite; required)")
+    lf.add_argument("--plot", action="store_true", help="write crack depth vs flights to DIR/life.png (default: no)")
     add_overwrite(lf, "the files in a --output folder that is not empty")
-    lf.add_argument("--json", action="store_true")
+    lf.add_argument("--json", action="store_true", help=_JSON_HELP)
     lf.set_defaults(func=_cmd_simulate_life, outputs=(Output("output", folder=True),))
 
+
+def _add_crack_command(sub) -> None:
     ck = sub.add_parser("crack", help="the crack-growth model on its own")
     ck_sub = ck.add_subparsers(dest="what", required=True, parser_class=Parser)
     cg = ck_sub.add_parser("grow", help="cycles to grow a root crack at constant amplitude")
-    cg.add_argument("--law", choices=["paris", "nasgro"], default="nasgro")
-    cg.add_argument("--initial-depth", type=positive_float, required=True, metavar="M")
-    cg.add_argument("--final-depth", type=positive_float, required=True, metavar="M")
-    cg.add_argument("--stress-range-mpa", type=positive_float, required=True, metavar="S")
-    cg.add_argument("--r-ratio", type=finite_float, default=0.0, metavar="R")
+    cg.add_argument("--law", choices=["paris", "nasgro"], default="nasgro",
+                    help="growth law: Paris or NASGRO with closure and threshold (default: %(default)s)")
+    cg.add_argument("--initial-depth", type=positive_float, required=True, metavar="M",
+                    help="crack depth at the start [m] (required)")
+    cg.add_argument("--final-depth", type=positive_float, required=True, metavar="M",
+                    help="crack depth to grow to [m], above --initial-depth and below --section-width (required)")
+    cg.add_argument("--stress-range-mpa", type=positive_float, required=True, metavar="S",
+                    help="tooth-root stress range per cycle [MPa] (required)")
+    cg.add_argument("--r-ratio", type=finite_float, default=0.0, metavar="R",
+                    help="stress ratio R = min/max stress, below 1 (default: %(default)g)")
     cg.add_argument("--section-width", type=positive_float, default=None, metavar="M",
-                    help="edge-crack section width W (default: the preset sun's ISO root chord s_Fn)")
-    cg.add_argument("--preset", default="ema", help="material and tooth of this preset (ema or thesis)")
-    cg.add_argument("--json", action="store_true")
-    cg.set_defaults(func=_cmd_crack_grow)
+                    help="edge-crack section width W [m] (default: the preset sun's ISO root chord s_Fn)")
+    cg.add_argument("--preset", default="ema", help="material and tooth of this preset: ema or thesis "
+                                                    "(default: %(default)s)")
+    cg.add_argument("--json", action="store_true", help=_JSON_HELP)
+    cg.set_defaults(func=_cmd_crack_grow, option_names={"initial_depth_m": "--initial-depth",
+                                                        "final_depth_m": "--final-depth",
+                                                        "section_width_m": "--section-width"})
 
+
+def add_simulate_commands(sub) -> None:
+    """Add ``stiffness``, ``simulate {gearbox,ema,life}`` and ``crack grow`` to a subparsers object."""
+    _add_stiffness_command(sub)
+    sim = sub.add_parser("simulate", help="run the bundled simulator")
+    sim_sub = sim.add_subparsers(dest="what", required=True, parser_class=Parser)
+    _add_gearbox_command(sim_sub)
+    _add_ema_command(sim_sub)
+    _add_life_command(sim_sub)
+    _add_crack_command(sub)
