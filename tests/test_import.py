@@ -381,7 +381,8 @@ def test_import_command(sources, tmp_path, capsys):
     assert phm(["dataset", "verify", str(out), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["ok"] is True
     assert phm(["dataset", "info", str(out)]) == 0
-    assert "sensor channels (5): ia, ib, motor_angle, motor_speed, output_torque" in capsys.readouterr().out
+    assert ("sensor channels (5): ia [A], ib [A], motor_angle [rad], motor_speed [rad/s], output_torque [N m]"
+            in capsys.readouterr().out)
     assert phm(["dataset", "import", str(sources / "runs.csv"), "-o", str(tmp_path / "ema"), "--spec",
                 str(sources / "ema.toml")]) == 0
     text = capsys.readouterr().out

@@ -42,7 +42,11 @@ from phm.data.generate import GenerationInterrupted
 from phm.errors import ParameterError, fail
 
 __all__ = ["Parser", "run", "finish", "emit", "number", "finite_float", "positive_float", "non_negative_float",
-           "positive_int", "non_negative_int", "fraction", "Output", "add_overwrite", "check_outputs"]
+           "positive_int", "non_negative_int", "fraction", "Output", "add_overwrite", "check_outputs",
+           "JSON_HELP"]
+
+#: The help of every command's ``--json``.
+JSON_HELP = "print one JSON object instead of the readable summary"
 
 #: OSError numbers that are about the user's input or target (exit 2); any other is the
 #: environment's (exit 1).

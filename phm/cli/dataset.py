@@ -15,7 +15,7 @@ import json
 import sys
 from pathlib import Path
 
-from phm.cli.common import Output, add_overwrite, emit, positive_int
+from phm.cli.common import JSON_HELP, Output, add_overwrite, emit, positive_int
 from phm.data.generate import ForeignDataset, GenerationError, generate
 from phm.data.importer import import_recordings, load_import_spec
 from phm.data.manifest import Dataset, dataset_summary, export_csv, rebuild_manifest, verify_dataset
@@ -35,8 +35,6 @@ def _size(n: float) -> str:
 
 
 def _cmd_generate(args) -> int:
-    if args.workers is not None and args.scheduler is not None:
-        raise ValueError("--workers and --scheduler exclude each other")
     try:
         summary = generate(args.recipe, args.output, workers=args.workers, scheduler=args.scheduler,
                            overwrite=args.overwrite, progress=not args.no_progress)
@@ -83,10 +81,9 @@ def _cmd_info(args) -> int:
              f"  sample rates: {', '.join(f'{r:g} Hz' for r in s['sample_rates_hz'])}"]
     lines += [f"  left out {b['path']}: {b['reason']}" for b in s["left_out"]]
     if s["channels"] and "error" not in s["channels"][0]:
-        sensor = [c["name"] for c in s["channels"] if c["role"] == "sensor"]
-        truth = [c["name"] for c in s["channels"] if c["role"] == "truth"]
-        lines.append(f"  sensor channels ({len(sensor)}): {', '.join(sensor)}")
-        lines.append(f"  truth channels ({len(truth)}): {', '.join(truth)}")
+        for role in ("sensor", "truth"):
+            named = [f"{c['name']} [{c['unit']}]" for c in s["channels"] if c["role"] == role]
+            lines.append(f"  {role} channels ({len(named)}): {', '.join(named)}")
 
     def describe(d: dict) -> str:
         if d["type"] == "number":
@@ -129,8 +126,6 @@ def _cmd_index(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    if not args.csv:
-        raise ValueError("export: choose a format: --csv (the only one so far)")
     s = export_csv(args.directory, args.output, progress=not args.json)
     lines = [f"{s['recordings']} recordings exported as CSV to {s['output']} ({_size(s['size_bytes'])}); "
              f"index {s['index']}"]
@@ -169,9 +164,10 @@ def _add_import_command(sub) -> None:
                     "into MCAP files with a manifest, as the spec describes: channels, units, timing, gear train, "
                     "labels (docs/user-guide.md, 'Your own recordings').")
     p.add_argument("source", metavar="SRC", help="a .csv / .parquet file or a folder of them")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder (new or empty)")
-    p.add_argument("--spec", required=True, metavar="SPEC.toml", help="the import spec")
-    p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder, new or empty (required)")
+    p.add_argument("--spec", required=True, metavar="SPEC.toml",
+                   help="the import spec: channels and their units, timing, gear train, labels (required)")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=_cmd_import)
 
 
@@ -190,12 +186,14 @@ def add_dataset_commands(subparsers) -> argparse.ArgumentParser:
     where.add_argument("--workers", type=positive_int, default=None, metavar="N",
                        help="local worker processes (default: one per CPU; 1 runs in this process)")
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                       help="run on an existing Dask cluster, e.g. tcp://10.0.0.5:8786")
+                       help="run on an existing Dask cluster, e.g. tcp://10.0.0.5:8786 (default: local processes, "
+                            "see --workers)")
     g.add_argument("--overwrite", action="store_true",
                    help="replace the dataset of another recipe (or an older version of this one) in the output "
-                        "folder; a folder of this recipe is always resumed")
-    g.add_argument("--no-progress", action="store_true", help="no progress bar")
-    g.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
+                        "folder; a folder of this recipe is always resumed (default: refuse another dataset with "
+                        "exit 2)")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar (default: a bar on stderr)")
+    g.add_argument("--json", action="store_true", help=JSON_HELP)
     g.set_defaults(func=_cmd_generate, option_names={"out_dir": "--output"})
     _add_import_command(sub)
 
@@ -203,17 +201,19 @@ def add_dataset_commands(subparsers) -> argparse.ArgumentParser:
                              ("verify", "check every checksum and read every file", _cmd_verify),
                              ("index", "rebuild manifest.jsonl from the files' own metadata", _cmd_index)):
         c = sub.add_parser(name, help=what)
-        c.add_argument("directory", metavar="DIR")
-        c.add_argument("--json", action="store_true", help="print one JSON object")
+        c.add_argument("directory", metavar="DIR", help="a dataset folder")
+        c.add_argument("--json", action="store_true", help=JSON_HELP)
         c.set_defaults(func=func)
 
     e = sub.add_parser("export", help="export every recording as plain files")
-    e.add_argument("directory", metavar="DIR")
-    e.add_argument("--csv", action="store_true", help="one CSV per recording plus recordings.csv (labels, conditions)")
+    e.add_argument("directory", metavar="DIR", help="a dataset folder")
+    e.add_argument("--csv", action="store_true", required=True,
+                   help="one CSV per recording plus recordings.csv (labels, conditions); the only format so far "
+                        "(required)")
     e.add_argument("-o", "--output", default=None, metavar="DIR",
                    help="output folder, new or empty (default DIR/csv; see --overwrite)")
     add_overwrite(e, "the files in a -o folder that is not empty")
-    e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.add_argument("--json", action="store_true", help=JSON_HELP)
     e.set_defaults(func=_cmd_export, outputs=(Output("output", folder=True,
                                                      default=lambda args: Path(args.directory) / "csv"),))
     return ds

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from phm.cli.common import Output, add_overwrite, emit
+from phm.cli.common import JSON_HELP, Output, add_overwrite, emit, finite_float
 from phm.diagnosis import TrainedModel, evaluate, select_feature_columns, train
 from phm.features.dataset import table_or_dataset
 from phm.report.evaluation import write_evaluation_report
@@ -68,26 +68,36 @@ def add_diagnosis_commands(sub) -> None:
     """Add ``train`` and ``evaluate`` to a subparsers object."""
     t = sub.add_parser("train", help="train a detector / severity classifier / depth regressor on a feature table")
     t.add_argument("features", metavar="DATASET_OR_FEATURES", help="feature table (.parquet/.csv) or dataset folder")
-    t.add_argument("--task", required=True, choices=["detection", "severity", "depth"])
-    t.add_argument("--model", default=None, help="logistic|forest|boosting (linear|forest|boosting for depth)")
-    t.add_argument("--target-false-alarm-rate", type=float, default=0.01, metavar="P")
+    t.add_argument("--task", required=True, choices=["detection", "severity", "depth"],
+                   help="detection (cracked or not), severity (the recipe's severity classes) or depth (crack depth "
+                        "[m], a regressor) (required)")
+    t.add_argument("--model", default=None,
+                   help="detection, severity: logistic, forest or boosting; depth: linear, forest or boosting "
+                        "(default: logistic, for depth linear)")
+    t.add_argument("--target-false-alarm-rate", type=finite_float, default=0.01, metavar="P",
+                   help="detection: the fraction of healthy windows allowed above the threshold, in (0, 0.5) "
+                        "(default: %(default)g)")
     t.add_argument("--feature-columns", nargs="+", default=None, metavar="GLOB",
-                   help="train on the feature columns matching these shell patterns only, e.g. '*_snr__1'")
-    t.add_argument("--output", required=True, metavar="MODEL", help="model file (and MODEL.json beside it)")
+                   help="train on the feature columns matching these shell patterns only, e.g. '*_snr__1' "
+                        "(default: every feature column)")
+    t.add_argument("--output", required=True, metavar="MODEL",
+                   help="model file (and MODEL.json beside it) (required)")
     add_overwrite(t, "the --output model file")
-    t.add_argument("--json", action="store_true")
+    t.add_argument("--json", action="store_true", help=JSON_HELP)
     t.set_defaults(func=_cmd_train, option_names={"patterns": "--feature-columns"},
                    outputs=(Output("output", beside=lambda p: [p.with_name(p.name + ".json")]),))
 
     v = sub.add_parser("evaluate", help="evaluate a trained model on held-out data")
-    v.add_argument("model", metavar="MODEL")
+    v.add_argument("model", metavar="MODEL", help="a model file written by phm train")
     v.add_argument("features", metavar="DATASET_OR_FEATURES", help="feature table (.parquet/.csv) or dataset folder")
-    v.add_argument("--report", default=None, metavar="FILE.html", help="HTML report (+ .json beside it)")
+    v.add_argument("--report", default=None, metavar="FILE.html",
+                   help="write the HTML report (+ .json beside it) (default: no report, the summary only)")
     v.add_argument("--trust-model-file", action="store_true",
                    help="load MODEL even if it is a pickle (joblib) file of the old format: loading a pickle runs "
-                        "any code it holds, so only for a file whose origin you trust (docs/user-guide.md)")
+                        "any code it holds, so only for a file whose origin you trust (docs/user-guide.md; default: "
+                        "refuse a pickle file)")
     add_overwrite(v, "the --report files")
-    v.add_argument("--json", action="store_true")
+    v.add_argument("--json", action="store_true", help=JSON_HELP)
     v.set_defaults(func=_cmd_evaluate, option_names={"path": "MODEL"},
                    outputs=(Output("report", suffixes=(".html",), beside=lambda p: [p.with_suffix(".json")]),))
 

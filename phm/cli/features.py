@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import argparse
 
-from phm.cli.common import Output, add_overwrite, emit, fraction, non_negative_float, positive_float, positive_int
+from phm.cli.common import JSON_HELP, Output, add_overwrite, emit, fraction, non_negative_float, positive_float, positive_int
 from phm.features import GearTrain
 from phm.studies.features import feature_table_job
 
@@ -92,11 +92,12 @@ def add_features_commands(subparsers) -> argparse.ArgumentParser:
                     "recording of a dataset folder and write one table. The table is also cached in "
                     "DATASET/features/ (keyed by the parameters and the manifest), so a rerun is instant.")
     p.add_argument("dataset", metavar="DATASET", help="dataset folder (with manifest.jsonl)")
-    p.add_argument("-o", "--output", required=True, metavar="FEATURES.parquet", help="output table (.parquet or .csv)")
+    p.add_argument("-o", "--output", required=True, metavar="FEATURES.parquet",
+                   help="output table (.parquet or .csv) (required)")
     add_overwrite(p, "the -o table")
     p.add_argument("--window", type=positive_float, default=None, metavar="S",
                    help="analysis window [s] inside each recording (default: the whole recording)")
-    p.add_argument("--overlap", type=fraction, default=0.0, metavar="F", help="window overlap fraction in [0, 1)")
+    p.add_argument("--overlap", type=fraction, default=0.0, metavar="F", help="window overlap, a fraction of --window in [0, 1) (default: %(default)g)")
     p.add_argument("--gear", choices=["auto", "ema", "thesis"], default="auto",
                    help="gear train (default auto: from the recordings' gear-train metadata)")
     p.add_argument("--channels", type=_name_list, default=None, metavar="CH[,CH...]",
@@ -106,19 +107,25 @@ def add_features_commands(subparsers) -> argparse.ArgumentParser:
                    help="feature families (default all: spectral,mcsa,order,metrics,load)")
     p.add_argument("--held-out", type=_held_out, default=None, metavar="COLUMN=V1[,V2...]",
                    help="split off the rows whose condition COLUMN (cond_ prefix optional) takes one of the values "
-                        "(phm.diagnosis.held_out_conditions: whole recordings, conditions unseen in training)")
+                        "(phm.diagnosis.held_out_conditions: whole recordings, conditions unseen in training; "
+                        "default: no split, every row)")
     p.add_argument("--side", choices=["train", "test"], default=None,
-                   help="with --held-out: write the training side (the other conditions) or the held-out test side")
+                   help="with --held-out (and required with it): write the training side (the other conditions) or "
+                        "the held-out test side")
     p.add_argument("--min-load-a", type=non_negative_float, default=None, metavar="A",
-                   help="load gate: keep the windows whose |mean i_q| (measured) is at least A amperes")
+                   help="load gate: keep the windows whose |mean i_q| (measured) is at least A [A] (default: every "
+                        "window)")
     p.add_argument("--average-by", type=_name_list, default=None, metavar="COL[,COL...]",
                    help="one row per group of rows with equal COLs (e.g. unit_id,label_snapshot: one inspection), "
-                        "the mean of each feature (phm.features.aggregate.average_rows)")
+                        "the mean of each feature (phm.features.aggregate.average_rows; default: no averaging)")
     p.add_argument("--average-n", type=positive_int, default=None, metavar="N",
-                   help="with --average-by: average chunks of N rows of a group (the same N for train and test)")
-    p.add_argument("--no-cache", action="store_true", help="neither read nor write DATASET/features/")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+                   help="with --average-by: average chunks of N rows of a group (the same N for train and test; "
+                        "default: all the rows of a group)")
+    p.add_argument("--no-cache", action="store_true",
+                   help="neither read nor write DATASET/features/ (default: read the cached table if current, else "
+                        "write it)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (default: a bar on stderr on a terminal)")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=_cmd_features, option_names={"window_s": "--window", "dataset": "DATASET", "output": "-o"},
                    outputs=(Output("output"),))
     return p

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from phm.cli.common import emit
+from phm.cli.common import JSON_HELP, emit
 from phm.pipeline import load_pipeline, run_pipeline
 
 __all__ = ["add_run_command"]
@@ -27,11 +27,12 @@ def add_run_command(sub) -> None:
                                    "settings, files and inputs are unchanged and its outputs are still there with "
                                    "the checksums recorded in OUTPUT/STEP/step.json; otherwise it reruns, and so "
                                    "do the steps that read its outputs.")
-    r.add_argument("pipeline", metavar="PIPELINE.toml")
+    r.add_argument("pipeline", metavar="PIPELINE.toml", help="the pipeline file, e.g. pipelines/quickstart.toml")
     r.add_argument("--force", action="store_true",
                    help="rerun every step from an empty step folder (a generate step regenerates its whole "
-                        "dataset instead of keeping the complete recordings)")
-    r.add_argument("--json", action="store_true")
+                        "dataset instead of keeping the complete recordings; default: skip the steps that are up to "
+                        "date)")
+    r.add_argument("--json", action="store_true", help=JSON_HELP + " (the step lines go to stderr)")
     r.set_defaults(func=_cmd_run)
 
 

@@ -15,7 +15,7 @@ import argparse
 import json
 from pathlib import Path
 
-from phm.cli.common import Output, add_overwrite
+from phm.cli.common import JSON_HELP, Output, add_overwrite
 from phm.studies.rul import DEFAULT_OBSERVE_EVERY, DEFAULT_PARTICLES, DEFAULT_UKF_RUL_SAMPLES, DEFAULT_UNITS, run_rul
 
 __all__ = ["add_rul_commands", "summary_lines"]
@@ -71,7 +71,7 @@ def add_rul_commands(subparsers) -> argparse.ArgumentParser:
     r.add_argument("--filter", choices=["pf", "ukf", "oracle"], default="pf",
                    help="pf (particle filter, default), ukf, or oracle (the grid-posterior reference)")
     r.add_argument("--output", required=True, metavar="DIR",
-                   help="report folder (fleet.html, units/*.html, JSON), new or empty (see --overwrite)")
+                   help="report folder (fleet.html, units/*.html, JSON), new or empty (see --overwrite; required)")
     add_overwrite(r, "the reports in a --output folder that is not empty")
     r.add_argument("--units", type=int, default=None, metavar="N",
                    help=f"simulate: number of units (default {DEFAULT_UNITS}); dataset: only the first N units")
@@ -81,20 +81,21 @@ def add_rul_commands(subparsers) -> argparse.ArgumentParser:
                         "--depth-model it replaces the leave-one-unit-out calibration)")
     r.add_argument("--depth-model", default=None, metavar="MODEL",
                    help="dataset: a depth regressor (phm train FEATURES --task depth) applied to each recording; "
-                        "without it the estimates are truth + noise (the reports say so)")
+                        "without it (the default) the estimates are truth + noise (the reports say so)")
     r.add_argument("--trust-model-file", action="store_true",
                    help="load the --depth-model even if it is a pickle (joblib) file of the old format: loading a "
-                        "pickle runs any code it holds, so only for a file whose origin you trust (docs/user-guide.md)")
+                        "pickle runs any code it holds, so only for a file whose origin you trust (docs/user-guide.md; "
+                        "default: refuse a pickle file)")
     r.add_argument("--particles", type=int, default=DEFAULT_PARTICLES, metavar="N",
                    help=f"particle-filter particles (default {DEFAULT_PARTICLES})")
     r.add_argument("--rul-samples", type=int, default=DEFAULT_UKF_RUL_SAMPLES, metavar="N",
                    help=f"UKF, oracle: posterior samples per RUL prediction (default {DEFAULT_UKF_RUL_SAMPLES})")
     r.add_argument("--observe-every", type=float, default=None, metavar="FLIGHTS",
-                   help=f"simulate: flights between observations (default {DEFAULT_OBSERVE_EVERY:g})")
+                   help=f"simulate: flights between observations [flights] (default {DEFAULT_OBSERVE_EVERY:g})")
     r.add_argument("--average-inspections", action="store_true",
                    help="one observation per inspection: the mean of its estimates (e.g. a snapshot's recorded "
-                        "windows) with the calibrated sigma of the mean")
-    r.add_argument("--json", action="store_true", help="print one JSON object")
+                        "windows) with the calibrated sigma of the mean (default: every estimate is an observation)")
+    r.add_argument("--json", action="store_true", help=JSON_HELP)
     r.set_defaults(func=_cmd_rul, option_names={"n_particles": "--particles", "measurement_sigma_m": "--measurement-sigma",
                                                 "dataset_dir": "SOURCE", "depth_model_path": "--depth-model",
                                                 "path": "--depth-model", "ukf_rul_samples": "--rul-samples"},

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from phm.cli.common import (Output, Parser, add_overwrite, emit, finite_float, non_negative_float, non_negative_int,
-                            positive_float)
+from phm.cli.common import (JSON_HELP, Output, Parser, add_overwrite, emit, finite_float, non_negative_float,
+                            non_negative_int, positive_float)
 from phm.report.figures import PLOT_SUFFIXES
 from phm.studies.simulation import crack_grow_summary, ema_job, gearbox_job, life_job, stiffness_job
 from simulator.api import SAMPLE_RATE_RANGE_HZ, Scenario
@@ -117,7 +117,6 @@ _SIZE_HELP = (f"; duration x sample rate is bounded by the memory of the run (at
 _PRESET_HELP = "parameter preset: ema (the flap actuator's gearbox) or thesis (default: %(default)s)"
 _CRACK_HELP = ("depth of the root crack on sun tooth 0 [m], from 0 to the preset's critical depth (`phm stiffness` "
                "prints it; default: %(default)g, healthy)")
-_JSON_HELP = "print one JSON object instead of the readable summary"
 
 
 def _add_stiffness_command(sub) -> None:
@@ -132,7 +131,7 @@ def _add_stiffness_command(sub) -> None:
     p.add_argument("--plot", default=None, metavar="FILE.png",
                    help="write the stiffness figure (.png, .pdf, .svg; default: no figure)")
     add_overwrite(p, "the --plot file")
-    p.add_argument("--json", action="store_true", help=_JSON_HELP)
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
     p.set_defaults(func=_cmd_stiffness, option_names={"crack_depth_m": "--crack-depth"}, outputs=_PLOT)
 
 
@@ -155,7 +154,7 @@ def _add_gearbox_command(sim_sub) -> None:
     g.add_argument("--plot", default=None, metavar="FILE.png",
                    help="traces and output-torque spectrum (.png, .pdf, .svg; default: no figure)")
     add_overwrite(g, "the --output and --plot files")
-    g.add_argument("--json", action="store_true", help=_JSON_HELP)
+    g.add_argument("--json", action="store_true", help=JSON_HELP)
     g.set_defaults(func=_cmd_simulate_gearbox, outputs=_CSV_AND_PLOT,
                    option_names={"crack_depth_m": "--crack-depth", "duration_s": "--duration",
                                  "sample_rate_hz": "--sample-rate"})
@@ -185,7 +184,7 @@ def _add_ema_command(sim_sub) -> None:
     e.add_argument("--plot", default=None, metavar="FILE.png",
                    help="currents, speed, torque and spectrum (.png, .pdf, .svg; default: no figure)")
     add_overwrite(e, "the --output and --plot files")
-    e.add_argument("--json", action="store_true", help=_JSON_HELP)
+    e.add_argument("--json", action="store_true", help=JSON_HELP)
     e.set_defaults(func=_cmd_simulate_ema, outputs=_CSV_AND_PLOT,
                    option_names={"crack_depth_m": "--crack-depth", "t_start_s": "--t-start", "duration_s": "--duration",
                                  "sample_rate_hz": "--sample-rate"})
@@ -204,7 +203,7 @@ def _add_life_command(sim_sub) -> None:
                     help="output folder, new or empty (see --overwrite; required)")
     lf.add_argument("--plot", action="store_true", help="write crack depth vs flights to DIR/life.png (default: no)")
     add_overwrite(lf, "the files in a --output folder that is not empty")
-    lf.add_argument("--json", action="store_true", help=_JSON_HELP)
+    lf.add_argument("--json", action="store_true", help=JSON_HELP)
     lf.set_defaults(func=_cmd_simulate_life, outputs=(Output("output", folder=True),))
 
 
@@ -226,7 +225,7 @@ def _add_crack_command(sub) -> None:
                     help="edge-crack section width W [m] (default: the preset sun's ISO root chord s_Fn)")
     cg.add_argument("--preset", default="ema", help="material and tooth of this preset: ema or thesis "
                                                     "(default: %(default)s)")
-    cg.add_argument("--json", action="store_true", help=_JSON_HELP)
+    cg.add_argument("--json", action="store_true", help=JSON_HELP)
     cg.set_defaults(func=_cmd_crack_grow, option_names={"initial_depth_m": "--initial-depth",
                                                         "final_depth_m": "--final-depth",
                                                         "section_width_m": "--section-width"})
