@@ -110,8 +110,8 @@ def add_features_commands(subparsers) -> argparse.ArgumentParser:
                         "(phm.diagnosis.held_out_conditions: whole recordings, conditions unseen in training; "
                         "default: no split, every row)")
     p.add_argument("--side", choices=["train", "test"], default=None,
-                   help="with --held-out (and required with it): write the training side (the other conditions) or "
-                        "the held-out test side")
+                   help="the side of the --held-out split to write: the training side (the other conditions) or "
+                        "the held-out test side (default: none; required with --held-out)")
     p.add_argument("--min-load-a", type=non_negative_float, default=None, metavar="A",
                    help="load gate: keep the windows whose |mean i_q| (measured) is at least A [A] (default: every "
                         "window)")
