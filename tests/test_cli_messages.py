@@ -52,6 +52,8 @@ BAD_VALUES = {
                  "--seed"),
     "life preset": (lambda d: ["simulate", "life", "--preset", "x", "--output", d / "life"], "--preset"),
     "life seed": (lambda d: ["simulate", "life", "--seed", "-3", "--output", d / "life"], "--seed"),
+    "life snapshot longer than the mission": (lambda d: ["simulate", "life", "--snapshot-duration", "1e6",
+                                                         "--output", d / "life"], "--snapshot-duration"),
     "crack final below initial": (lambda d: [*CRACK, "--final-depth", "0.0005"], "--final-depth"),
     "crack final beyond the section": (lambda d: [*CRACK, "--final-depth", "0.05"], "--final-depth"),
     "crack r ratio": (lambda d: [*CRACK, "--final-depth", "0.002", "--r-ratio", "2"], "--r-ratio"),

@@ -7,7 +7,9 @@ Library functions raise :class:`phm.errors.ParameterError` in their own words
 ``Class.field``; :func:`run` names the option instead (``--filter: value 'x' must be one of
 [...]``): each command's options are looked up by the parameter's name (the option's
 ``dest``), plus the aliases a command sets with
-``set_defaults(option_names={"n_particles": "--particles"})``.
+``set_defaults(option_names={"n_particles": "--particles"})``. argparse's own refusals of a
+value come out in the same format (:class:`Parser`): ``phm COMMAND: error: --option: value V
+must ...``.
 
 The one error boundary, :func:`run`: exit 2 for bad input or a bad target (a ValueError; an
 OSError about the user's path: missing, a directory where a file is needed or the reverse,

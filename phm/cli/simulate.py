@@ -204,7 +204,8 @@ def _add_life_command(sim_sub) -> None:
     lf.add_argument("--plot", action="store_true", help="write crack depth vs flights to DIR/life.png (default: no)")
     add_overwrite(lf, "the files in a --output folder that is not empty")
     lf.add_argument("--json", action="store_true", help=JSON_HELP)
-    lf.set_defaults(func=_cmd_simulate_life, outputs=(Output("output", folder=True),))
+    lf.set_defaults(func=_cmd_simulate_life, outputs=(Output("output", folder=True),),
+                    option_names={"duration_s": "--snapshot-duration"})
 
 
 def _add_crack_command(sub) -> None:
