@@ -111,6 +111,15 @@ def test_a_bad_key_in_a_pipeline_file_names_the_file_and_the_key(tmp_path, capsy
     assert _error_line(capsys) == f"phm run: error: {pipeline}: step 'rul'.units: value 0 must be in [1, 1000]"
 
 
+def test_a_bad_key_in_an_import_spec_names_the_file_and_the_key(tmp_path, capsys):
+    source, spec = tmp_path / "runs.csv", tmp_path / "spec.toml"
+    source.write_text("recording_id,t,ia\nr1,0,1\n")
+    spec.write_text("[source]\nsample_rate_hz = -5\n")
+    assert _phm(["dataset", "import", source, "-o", tmp_path / "ds", "--spec", spec]) == 2
+    assert _error_line(capsys) == (f"phm dataset import: error: spec {spec}: key 'source.sample_rate_hz': value -5 "
+                                   "must be > 0.0 Hz")
+
+
 def _dataset(d):
     """A two-recording dataset folder (no simulator): one sensor channel in m/s^2, one truth channel in N m."""
     d.mkdir()
