@@ -28,6 +28,9 @@ def _table(d):
 
 #: name -> (argv for a folder d, the option the message must name)
 BAD_VALUES = {
+    "simulate what": (lambda d: ["simulate", "x"], "COMMAND"),
+    "crack what": (lambda d: ["crack", "x"], "COMMAND"),
+    "dataset what": (lambda d: ["dataset", "x"], "COMMAND"),
     "stiffness preset": (lambda d: ["stiffness", "--preset", "nope"], "--preset"),
     "stiffness crack depth text": (lambda d: ["stiffness", "--crack-depth", "abc"], "--crack-depth"),
     "stiffness crack depth too deep": (lambda d: ["stiffness", "--crack-depth", "0.1"], "--crack-depth"),

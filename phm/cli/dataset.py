@@ -177,7 +177,7 @@ def add_dataset_commands(subparsers) -> argparse.ArgumentParser:
     ds = subparsers.add_parser("dataset", help="generate, inspect, verify and export datasets (MCAP files)",
                                description="Datasets: one MCAP file per recording plus manifest.jsonl "
                                            "(docs/dataset-format.md).")
-    sub = ds.add_subparsers(dest="dataset_command", required=True, metavar="{generate,import,info,verify,index,export}")
+    sub = ds.add_subparsers(dest="dataset_command", required=True, metavar="COMMAND")
 
     g = sub.add_parser("generate", help="generate (or complete) the dataset of a recipe")
     g.add_argument("recipe", metavar="RECIPE.toml", help="dataset recipe, e.g. datasets/quickstart.toml")

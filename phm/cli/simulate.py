@@ -210,7 +210,7 @@ def _add_life_command(sim_sub) -> None:
 
 def _add_crack_command(sub) -> None:
     ck = sub.add_parser("crack", help="the crack-growth model on its own")
-    ck_sub = ck.add_subparsers(dest="what", required=True, parser_class=Parser)
+    ck_sub = ck.add_subparsers(dest="what", required=True, parser_class=Parser, metavar="COMMAND")
     cg = ck_sub.add_parser("grow", help="cycles to grow a root crack at constant amplitude")
     cg.add_argument("--law", choices=["paris", "nasgro"], default="nasgro",
                     help="growth law: Paris or NASGRO with closure and threshold (default: %(default)s)")
@@ -236,7 +236,7 @@ def add_simulate_commands(sub) -> None:
     """Add ``stiffness``, ``simulate {gearbox,ema,life}`` and ``crack grow`` to a subparsers object."""
     _add_stiffness_command(sub)
     sim = sub.add_parser("simulate", help="run the bundled simulator")
-    sim_sub = sim.add_subparsers(dest="what", required=True, parser_class=Parser)
+    sim_sub = sim.add_subparsers(dest="what", required=True, parser_class=Parser, metavar="COMMAND")
     _add_gearbox_command(sim_sub)
     _add_ema_command(sim_sub)
     _add_life_command(sim_sub)
