@@ -45,14 +45,24 @@ def _cmd_simulate_gearbox(args) -> int:
         f"crack {args.crack_depth * 1e3:.3f} mm, {args.temperature_c:g} C: {args.duration:g} s at "
         f"{args.sample_rate:g} Hz (solver step {summary['solver_step_s'] * 1e6:.2f} us)",
         f"  mean output torque {summary['mean_output_torque_nm']:.4f} N m "
-        f"(ripple {summary['output_torque_peak_to_peak_nm']:.4f} N m p-p), efficiency {summary['efficiency']:.4f}",
+        f"(ripple {summary['output_torque_peak_to_peak_nm']:.4f} N m p-p), {_efficiency_text(summary)}",
         f"  f_mesh {summary['f_mesh_hz']:.2f} Hz, f_sp {summary['f_sp_hz']:.2f} Hz",
         f"  signals written to {out} ({summary['columns']} columns)",
-    ]
+    ] + [f"  WARNING: {w}" for w in summary["warnings"]]
     if args.plot:
         lines.append(f"  plot written to {summary['plot']}")
     emit(summary, args.json, lines)
     return 0
+
+
+def _efficiency_text(summary: dict) -> str:
+    """The efficiency with the direction of power flow it is taken on."""
+    flow = summary["power_flow"]
+    if flow == "none":
+        return "no power flow (standstill): efficiency n/a"
+    if flow == "losses_only":
+        return "efficiency 0 (the losses take the power of both ends)"
+    return f"efficiency {summary['efficiency']:.4f} ({flow.replace('_', ' ')})"
 
 
 def _cmd_simulate_ema(args) -> int:

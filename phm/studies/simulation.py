@@ -34,13 +34,27 @@ def _write_csv(frame, output, float_format: str | None = "%.10g") -> Path:
     return atomic_write(out, lambda tmp: frame.to_csv(tmp, index=False, float_format=float_format))
 
 
-def _check_gearbox_rate(model: GearboxModel, sun_speed_rpm: float, sample_rate_hz: float) -> None:
-    """A bench recording is for the mesh frequency: the sample rate must represent it."""
+#: Mesh harmonics a gearbox recording should hold: the features use the mesh frequency up to
+#: its 4th harmonic and the sidebands around them (``simulator.api.SAMPLE_RATE_RANGE_HZ``).
+MESH_HARMONICS = 4
+
+
+def _check_gearbox_rate(model: GearboxModel, sun_speed_rpm: float, sample_rate_hz: float) -> list[str]:
+    """A bench recording is for the mesh frequency: the sample rate must represent it; the
+    warnings say which of its first ``MESH_HARMONICS`` harmonics the output filter removes."""
     f_mesh = model.frequencies_hz(sun_speed_rpm)["f_mesh_hz"]
-    if sample_rate_hz < 2.0 * abs(f_mesh):
+    if sample_rate_hz < 2.0 * f_mesh:
         fail("gearbox_job.sample_rate_hz", sample_rate_hz,
-             f"Hz must be >= {2.0 * abs(f_mesh):.6g} Hz: twice the mesh frequency {abs(f_mesh):.6g} Hz at "
+             f"Hz must be >= {2.0 * f_mesh:.6g} Hz: twice the mesh frequency {f_mesh:.6g} Hz at "
              f"{sun_speed_rpm:g} rpm (the highest line a gearbox recording is for)")
+    nyquist = 0.5 * sample_rate_hz
+    kept = int(nyquist // f_mesh) if f_mesh > 0 else MESH_HARMONICS
+    if kept >= MESH_HARMONICS:
+        return []
+    lost = ", ".join(f"{m * f_mesh:.6g}" for m in range(kept + 1, MESH_HARMONICS + 1))
+    return [f"sample rate {sample_rate_hz:g} Hz (Nyquist {nyquist:g} Hz) keeps {kept} of the first {MESH_HARMONICS} "
+            f"mesh harmonics: the lines at {lost} Hz and every sideband above {nyquist:g} Hz are filtered out; "
+            f"{2 * MESH_HARMONICS * f_mesh:.6g} Hz keeps them"]
 
 
 def stiffness_summary(preset_name: str, crack_depth_m: float | None = None,
@@ -96,11 +110,14 @@ def stiffness_job(preset_name: str, crack_depth_m: float | None = None, method: 
 def gearbox_job(preset_name: str, sun_speed_rpm: float, input_torque_nm: float, duration_s: float,
                 sample_rate_hz: float, output: str | Path, crack_depth_m: float = 0.0, temperature_c: float = 20.0,
                 include_losses: bool = True, plot: str | Path | None = None) -> dict:
-    """``phm simulate gearbox``: the bench run written as CSV, and its summary."""
+    """``phm simulate gearbox``: the bench run written as CSV, and its summary. Either sign of
+    speed and torque runs (``simulator.gearbox.GearboxCase``): ``power_flow`` says which end
+    drives, ``efficiency`` is taken on that direction (None at standstill), the frequencies are
+    magnitudes; ``warnings`` name the mesh harmonics the sample rate cannot hold."""
     case = GearboxCase(sun_speed_rpm=sun_speed_rpm, input_torque_nm=input_torque_nm, crack_depth_m=crack_depth_m,
                        temperature_c=temperature_c)
     model = GearboxModel(preset(preset_name), include_losses=include_losses)
-    _check_gearbox_rate(model, sun_speed_rpm, sample_rate_hz)
+    warnings_ = _check_gearbox_rate(model, sun_speed_rpm, sample_rate_hz)
     result = model.simulate(case, duration_s, sample_rate_hz)
     out = _write_csv(result.to_frame(), output)
     torque = result.signals["output_torque_nm"]
@@ -115,12 +132,14 @@ def gearbox_job(preset_name: str, sun_speed_rpm: float, input_torque_nm: float, 
         "solver_step_s": result.solver_step_s,
         "mean_output_torque_nm": float(torque.mean()),
         "output_torque_peak_to_peak_nm": float(torque.max() - torque.min()),
+        "power_flow": result.power_flow,
         "efficiency": result.efficiency,
         "f_mesh_hz": result.f_mesh_hz,
         "f_sp_hz": result.f_sp_hz,
         "friction_coefficient_sun_planet": result.friction_coefficient_sun_planet,
         "output": str(out),
         "columns": len(result.signals) + 1,
+        "warnings": warnings_,
     }
     if plot:
         summary["plot"] = str(plot_gearbox(result, plot))

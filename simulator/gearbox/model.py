@@ -152,7 +152,15 @@ _QS_RETAINED = [0, 1, 3]
 @dataclass(frozen=True)
 class GearboxCase:
     """One operating point of the bench: torque on the motor side, output speed held by a
-    dynamometer (``load="speed"``) or a torque on the load inertia (``load="torque"``)."""
+    dynamometer (``load="speed"``) or a torque on the load inertia (``load="torque"``).
+
+    Either sign of speed and torque is a real operating point, and the model is valid for
+    both: the backlash is a symmetric dead zone, mesh friction opposes the sliding in either
+    direction of rotation and load, windage and tare oppose the rotation. Speed and torque of
+    the same sign drive the load (the actuator extends or retracts); opposite signs back-drive
+    the motor (an aiding load), and ``GearboxResult.efficiency`` is then taken on that
+    direction of power flow. One asymmetry is not modelled: the cracked tooth's stiffness
+    loss is the same on both flanks."""
 
     sun_speed_rpm: float
     input_torque_nm: float
@@ -217,11 +225,47 @@ class GearboxResult:
     info: dict = field(default_factory=dict)
 
     @property
-    def efficiency(self) -> float:
-        """Mean output power over mean input power (motor side)."""
-        p_out = np.mean(self.signals["output_torque_nm"] * self.signals["load_speed_rad_s"])
-        p_in = np.mean(self.case.input_torque_nm * self.signals["motor_speed_rad_s"])
-        return float(p_out / p_in)
+    def port_powers_w(self) -> tuple[float, float]:
+        """Mean power delivered into the gearbox by the motor (T_in w_m) and by the load
+        (-T_out w_L) [W]: positive for the member that drives, negative for the one driven."""
+        p_motor = np.mean(self.case.input_torque_nm * self.signals["motor_speed_rad_s"])
+        p_load = -np.mean(self.signals["output_torque_nm"] * self.signals["load_speed_rad_s"])
+        return float(p_motor), float(p_load)
+
+    @property
+    def power_flow(self) -> str:
+        """'motor_to_load' (driving), 'load_to_motor' (back-driven: a reversed speed or torque,
+        the load drives the motor), 'losses_only' (both ends deliver power, the drag takes it
+        all: a torque below the losses) or 'none' (standstill: no power delivered)."""
+        p_motor, p_load = self.port_powers_w
+        if self._at_standstill or max(p_motor, p_load) <= 0.0:
+            return "none"
+        if min(p_motor, p_load) >= 0.0:
+            return "losses_only"
+        return "motor_to_load" if p_motor > 0.0 else "load_to_motor"
+
+    @property
+    def _at_standstill(self) -> bool:
+        """The bench holds the output at rest: the mean powers are the drift of stored energy."""
+        return self.case.load == "speed" and self.case.sun_speed_rpm == 0.0
+
+    @property
+    def efficiency(self) -> float | None:
+        """Power out over power in on the direction of power flow (``power_flow``): the member
+        that delivers power is the input, so a reversed speed or torque (back-driving) is
+        P_motor / P_load and driving P_load / P_motor; 0 when the losses take all of it, None
+        at standstill. The losses are dissipative in either direction (friction opposes the
+        sliding, windage and tare the rotation), so the ratio is below 1 with losses; the
+        lossless model's ratio differs from 1 by the energy the shafts and meshes store over a
+        window that is not a whole number of mesh cycles (~1e-6), and is capped at 1."""
+        flow = self.power_flow
+        if flow == "none":
+            return None
+        if flow == "losses_only":
+            return 0.0
+        p_motor, p_load = self.port_powers_w
+        delivered, absorbed = (p_motor, -p_load) if flow == "motor_to_load" else (p_load, -p_motor)
+        return min(absorbed / delivered, 1.0)
 
     def to_frame(self):
         import pandas as pd  # heavy, only for a DataFrame: not imported with the simulator
@@ -424,9 +468,10 @@ class GearboxModel:
 
     # --- frequencies of an operating point ---------------------------------------------------
     def frequencies_hz(self, sun_speed_rpm: float) -> dict[str, float]:
-        """f_s, f_c, f_mesh = z_r f_c, f_sp = N (f_s - f_c) (PHYSICS.md section 3)."""
+        """f_s, f_c, f_mesh = z_r f_c, f_sp = N (f_s - f_c) (PHYSICS.md section 3), as
+        magnitudes: a line's frequency does not depend on the direction of rotation."""
         gs = self.params.gear_set
-        f_s = sun_speed_rpm / 60.0
+        f_s = abs(sun_speed_rpm) / 60.0
         f_c = f_s / gs.ratio
         return {"f_sun_hz": f_s, "f_carrier_hz": f_c, "f_mesh_hz": gs.ring_teeth * f_c,
                 "f_sp_hz": gs.n_planets * (f_s - f_c)}
