@@ -893,6 +893,10 @@ def life_summary(result: LifeResult) -> dict:
     }
 
 
+#: The smallest initial depth ``crack_grow_summary`` integrates from [m].
+MIN_CRACK_DEPTH_M = 1e-6
+
+
 def crack_grow_summary(law: str, initial_depth_m: float, final_depth_m: float, stress_range_mpa: float,
                        r_ratio: float, section_width_m: float | None = None, preset: str = "ema") -> dict:
     """Constant-amplitude cycles from ``initial_depth_m`` to ``final_depth_m`` (``phm crack grow``).
@@ -909,8 +913,11 @@ def crack_grow_summary(law: str, initial_depth_m: float, final_depth_m: float, s
     for name, x in (("initial_depth_m", initial_depth_m), ("final_depth_m", final_depth_m)):
         if not (isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0.0):
             _fail(name, x, "must be a finite number > 0 (m)")
+    if not initial_depth_m >= MIN_CRACK_DEPTH_M:
+        _fail("initial_depth_m", initial_depth_m, f"m must be >= {MIN_CRACK_DEPTH_M:g} m (1 um: far below the steel's "
+              "grain size, where the growth laws of fracture mechanics do not hold)")
     if not final_depth_m > initial_depth_m:
-        _fail("final_depth_m", final_depth_m, f"must exceed initial_depth_m {initial_depth_m!r}")
+        _fail("final_depth_m", final_depth_m, f"m must exceed the initial depth {initial_depth_m!r} m")
     if not (isinstance(stress_range_mpa, (int, float)) and math.isfinite(stress_range_mpa) and stress_range_mpa >= 0):
         _fail("stress_range_mpa", stress_range_mpa, "must be a finite number >= 0 (MPa)")
     if not (isinstance(r_ratio, (int, float)) and math.isfinite(r_ratio) and r_ratio < 1.0):
@@ -920,7 +927,8 @@ def crack_grow_summary(law: str, initial_depth_m: float, final_depth_m: float, s
     elif not (isinstance(section_width_m, (int, float)) and math.isfinite(section_width_m) and section_width_m > 0):
         _fail("section_width_m", section_width_m, "must be a finite number > 0 (m)")
     if not final_depth_m < section_width_m:
-        _fail("final_depth_m", final_depth_m, f"must be below section_width_m {section_width_m!r}")
+        _fail("final_depth_m", final_depth_m, f"m must be below the section width W = {section_width_m:.6g} m "
+              "(a crack through the section is a broken tooth)")
     material = CrackGrowthMaterial.ema() if preset == "ema" else CrackGrowthMaterial.thesis()
     res = crack.cycles_to_grow(float(initial_depth_m), float(final_depth_m), float(stress_range_mpa) * 1e6,
                                float(r_ratio), material, float(section_width_m), law, GEOMETRY["tada"])

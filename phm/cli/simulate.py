@@ -154,7 +154,8 @@ def add_simulate_commands(sub) -> None:
     add_overwrite(g, "the --output and --plot files")
     g.add_argument("--json", action="store_true", help="print one JSON object")
     g.set_defaults(func=_cmd_simulate_gearbox, outputs=_CSV_AND_PLOT,
-                   option_names={"duration_s": "--duration", "sample_rate_hz": "--sample-rate"})
+                   option_names={"crack_depth_m": "--crack-depth", "duration_s": "--duration",
+                                 "sample_rate_hz": "--sample-rate"})
 
     e = sim_sub.add_parser("ema", help="the whole actuator over a mission window, measured by its sensors")
     e.add_argument("--preset", default="ema", help="actuator preset (ema)")
@@ -203,5 +204,7 @@ def add_simulate_commands(sub) -> None:
                     help="edge-crack section width W (default: the preset sun's ISO root chord s_Fn)")
     cg.add_argument("--preset", default="ema", help="material and tooth of this preset (ema or thesis)")
     cg.add_argument("--json", action="store_true")
-    cg.set_defaults(func=_cmd_crack_grow)
+    cg.set_defaults(func=_cmd_crack_grow, option_names={"initial_depth_m": "--initial-depth",
+                                                         "final_depth_m": "--final-depth",
+                                                         "section_width_m": "--section-width"})
 

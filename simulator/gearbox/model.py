@@ -236,7 +236,8 @@ class GearboxResult:
     def power_flow(self) -> str:
         """'motor_to_load' (driving), 'load_to_motor' (back-driven: a reversed speed or torque,
         the load drives the motor), 'losses_only' (both ends deliver power, the drag takes it
-        all: a torque below the losses) or 'none' (standstill: no power delivered)."""
+        all: a torque below the losses) or 'none' (no power delivered: standstill, or no torque
+        on a lossless gearbox)."""
         p_motor, p_load = self.port_powers_w
         if self._at_standstill or max(p_motor, p_load) <= 0.0:
             return "none"
@@ -563,8 +564,8 @@ class GearboxModel:
         gs, dl = self.params.gear_set, self.params.drive_line
         if case.crack_depth_m > self.tables.crack_depths_m[-1]:
             raise ValueError(
-                f"GearboxCase.crack_depth_m: value {case.crack_depth_m!r} m exceeds the stiffness "
-                f"tables' range (max {self.tables.crack_depths_m[-1]!r} m)")
+                f"GearboxCase.crack_depth_m: value {case.crack_depth_m!r} m must lie in [0, "
+                f"{self.tables.crack_depths_m[-1]:.6g}] m (the stiffness tables' range)")
         p = np.zeros(K.N_PARAMS)
         p[K.P_RATIO] = gs.ratio
         p[K.P_ZS], p[K.P_ZR], p[K.P_ZP] = gs.sun_teeth, gs.ring_teeth, gs.planet_teeth
@@ -664,12 +665,12 @@ class GearboxModel:
             raise ValueError(f"sample_rate_hz: value {sample_rate_hz!r} must be > 0")
         if settle_s < 0:
             raise ValueError(f"settle_s: value {settle_s!r} must be >= 0")
-        decimation = self.decimation
-        dt, steps_per_block = self.step_layout(sample_rate_hz, decimation, step_s)
         n_out = int(round(duration_s * sample_rate_hz))
         if n_out < 2:
             raise ValueError(f"duration_s: value {duration_s!r} s at {sample_rate_hz:g} Hz holds {n_out} output "
                              "samples; at least 2 are needed (duration x sample rate >= 2)")
+        decimation = self.decimation
+        dt, steps_per_block = self.step_layout(sample_rate_hz, decimation, step_s)
         n_settle = int(math.ceil(settle_s * sample_rate_hz))
         n_blocks = (n_out + n_settle) * decimation
         n_bytes = 8.0 * n_blocks * n_channels(self.params.gear_set.n_planets)
