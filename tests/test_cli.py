@@ -86,7 +86,7 @@ def test_simulate_gearbox_writes_a_pandas_readable_csv_and_json(tmp_path):
     [
         (("--duration", "-1"), "--duration: value '-1' must be > 0"),
         (("--crack-depth=-1e-3",), "--crack-depth: value '-1e-3' must be >= 0"),
-        (("--crack-depth", "0.5"), "crack_depth_m: value 0.5 m exceeds"),
+        (("--crack-depth", "0.5"), "--crack-depth: value 0.5 m must lie in [0, "),
     ],
 )
 def test_simulate_gearbox_bad_input(tmp_path, extra, words):
