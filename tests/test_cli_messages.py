@@ -174,3 +174,12 @@ def test_every_option_has_help_and_every_optional_value_its_default():
             if not text or (takes_value and action.option_strings and not action.required and "default" not in text):
                 undocumented.append(f"{parser.prog} {action.option_strings or action.dest}")
     assert not undocumented, undocumented
+
+
+def test_negative_numbers_in_e_notation_are_values_not_options():
+    """``--sun-speed-rpm -5e3`` is a reversed speed (argparse alone takes it for an option)."""
+    from phm.cli import build_parser
+
+    args = build_parser().parse_args(["simulate", "gearbox", "--sun-speed-rpm", "-5e3", "--input-torque-nm", "-1.5E-1",
+                                      "--duration", "0.1", "--sample-rate", "8000", "--output", "x.csv"])
+    assert (args.sun_speed_rpm, args.input_torque_nm) == (-5000.0, -0.15)

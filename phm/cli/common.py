@@ -79,7 +79,16 @@ def _usage_message(message: str) -> str:
     return message
 
 
+#: A negative number as an option's value, e-notation included (``--sun-speed-rpm -5e3``);
+#: argparse's own pattern knows only ``-5`` and ``-5.0`` and takes ``-5e3`` for an option.
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
 class Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER  # argparse's hook for this; there is no public one
+
     def error(self, message):
         """Usage, then ``phm COMMAND: error: --option: value V must ...``; exit 2."""
         self.print_usage(sys.stderr)
