@@ -84,6 +84,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 import pandas as pd
+from tqdm.auto import tqdm
 
 from phm.errors import fail
 
@@ -405,10 +406,18 @@ class FleetObservations:
                    failure_depth_m=failure_depth, source=str(d), notes=notes)
 
 
-def simulate_fleet(n_units: int, seed: int = 0) -> list:
+def _units_bar(units, desc: str, progress: bool | None):
+    """``units`` with a tqdm bar on stderr, one step per unit (``progress`` None: only on a
+    terminal; the first unit includes compiling the kernels on a cold start)."""
+    return tqdm(units, desc=desc, unit="unit", disable=None if progress is None else not progress)
+
+
+def simulate_fleet(n_units: int, seed: int = 0, progress: bool | None = False) -> list:
     """``n_units`` lives of the calibrated ema scenario: unit k is ``simulate_life`` with the life
-    seed ``derive_seed(seed, 3, k)``, unit k of a run-to-failure recipe with seed ``seed``."""
-    return [simulate_life(LifeScenario(seed=derive_seed(seed, 3, k), snapshot_points=())) for k in range(n_units)]
+    seed ``derive_seed(seed, 3, k)``, unit k of a run-to-failure recipe with seed ``seed``.
+    ``progress``: a bar on stderr (``_units_bar``)."""
+    return [simulate_life(LifeScenario(seed=derive_seed(seed, 3, k), snapshot_points=()))
+            for k in _units_bar(range(n_units), "rul: simulating lives", progress)]
 
 
 def _dataset_scenario(d: Path):
@@ -616,7 +625,8 @@ def run_filters(obs: FleetObservations, filter: str = "pf", n_particles: int = 1
                 measurement: MeasurementModel | None = None, measurement_sigma_m: float | None = None,
                 design: DesignSpectrum | None = None, prior: CrackPrior | None = None,
                 flight_cv: float | None = None, n_rul_samples: int = 2000,
-                units: Iterable[int] | None = None, threshold: bool = True) -> list[UnitPredictions]:
+                units: Iterable[int] | None = None, threshold: bool = True,
+                progress: bool | None = False) -> list[UnitPredictions]:
     """Filter every unit's observations and predict its RUL after each observation time.
 
     ``filter``: "pf" (``ParticleFilter``, ``n_particles``), "ukf" (``CrackUKF``,
@@ -629,7 +639,8 @@ def run_filters(obs: FleetObservations, filter: str = "pf", n_particles: int = 1
     ``UnitPredictions`` per unit (``unit="flights"``: times in flights, true RUL =
     truth_flights_to_failure - flight,
     NaN when the truth is unknown); ``extra`` holds the posterior bands, observations, the
-    measurement model and diagnostics (see ``_unit_extra``).
+    measurement model and diagnostics (see ``_unit_extra``). ``progress``: a bar on stderr,
+    one step per unit (``_units_bar``).
     """
     if filter not in FILTERS:
         fail("run_filters.filter", filter, f"must be one of {list(FILTERS)}")
@@ -642,7 +653,7 @@ def run_filters(obs: FleetObservations, filter: str = "pf", n_particles: int = 1
     wanted = obs.units if units is None else [int(u) for u in units]
     out = []
     base_model = None
-    for uid in wanted:
+    for uid in _units_bar(wanted, f"rul: {filter} filter", progress):
         rows = obs.unit(uid)
         if rows.empty:
             fail("units", uid, "has no observations")

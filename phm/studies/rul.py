@@ -59,14 +59,15 @@ def run_rul(source: str, filter: str = "pf", output: str | Path = "out/rul", uni
             seed: int = 0, measurement_sigma_m: float | None = None, depth_model: str | Path | None = None,
             particles: int = DEFAULT_PARTICLES, observe_every: float | None = None,
             ukf_rul_samples: int = DEFAULT_UKF_RUL_SAMPLES, average_inspections: bool = False,
-            trust_model_file: bool = False) -> dict:
+            trust_model_file: bool = False, progress: bool | None = None) -> dict:
     """The whole ``phm rul`` job: observations, filters, metrics, reports. Returns the JSON summary.
 
     ``ParameterError`` (naming the parameter) on bad input. ``units``: simulate N units (default 6),
     or only the first N units of a dataset (default all). ``average_inspections``: one
     observation per inspection, the mean of its estimates with the sigma of the mean
     (``FleetObservations.averaged``). ``trust_model_file``: load a ``depth_model`` in the old
-    pickle format (``TrainedModel.load``: only for a file whose origin you trust).
+    pickle format (``TrainedModel.load``: only for a file whose origin you trust). ``progress``:
+    a bar per phase on stderr, one step per unit (None: only on a terminal; never on stdout).
     """
     t0 = time.perf_counter()
     if filter not in FILTERS:
@@ -95,7 +96,7 @@ def run_rul(source: str, filter: str = "pf", output: str | Path = "out/rul", uni
         n = DEFAULT_UNITS if units is None else units
         sigma = DEFAULT_MEASUREMENT_SIGMA_M if measurement_sigma_m is None else measurement_sigma_m
         every = DEFAULT_OBSERVE_EVERY if observe_every is None else observe_every
-        results = simulate_fleet(n, seed)
+        results = simulate_fleet(n, seed, progress)
         obs = FleetObservations.from_life_results(results, sigma, every, seed)
         notes.append(f"Simulated fleet: {n} units of the calibrated ema life scenario (simulator.life), observed "
                      f"every {every:g} flight(s): true depth + N(0, ({sigma * 1e3:.3f} mm)^2).")
@@ -123,7 +124,7 @@ def run_rul(source: str, filter: str = "pf", output: str | Path = "out/rul", uni
     preds = run_filters(obs, filter, n_particles=particles, seed=seed, design=design,
                         measurement_sigma_m=(measurement_sigma_m if obs.depth_source == "depth_model"
                                              and not average_inspections else None),
-                        n_rul_samples=ukf_rul_samples)
+                        n_rul_samples=ukf_rul_samples, progress=progress)
     t_filt = time.perf_counter()
     fleet = evaluate_fleet(preds, filter, ALPHA, LAMBDA, BETA, CREDIBLE_LEVEL)
     first = preds[0].extra
