@@ -3,7 +3,8 @@
 
 - Ctrl-C while the command's module is still being imported (the first seconds of a cold
   start: scikit-learn, numba; ``phm.cli`` loads it only once it knows the command) ends with
-  "phm: interrupted" and exit 130, not a traceback.
+  "phm: interrupted" and exit 130, not a traceback: even ``phm.cli`` itself is imported inside
+  the handler for that reason.
 - Output piped into a reader that stops early (``phm dataset info DIR | head``) ends the
   process quietly, as Unix tools do (SIGPIPE back to its default action), not with a
   BrokenPipeError traceback.
@@ -14,13 +15,13 @@ from __future__ import annotations
 import signal
 import sys
 
-from phm.cli import main as cli_main
-
 
 def main(argv: list[str] | None = None) -> int:
     if hasattr(signal, "SIGPIPE"):
         signal.signal(signal.SIGPIPE, signal.SIG_DFL)
     try:
+        from phm.cli import main as cli_main  # inside the Ctrl-C handler (module docstring)
+
         return cli_main(argv)
     except KeyboardInterrupt:  # during start-up; a running command reports its own (phm.cli.common.run)
         print("phm: interrupted", file=sys.stderr)

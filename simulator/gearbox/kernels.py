@@ -163,7 +163,7 @@ def _lookup(tab, row, x):
     return tab[row, i] + f * (tab[row, i + 1] - tab[row, i])
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _rhs(t, q, qd, p, psi, minv, tab, qdd, aux, gen, phys, want_aux=True):
     """Accelerations qdd of the deviation coordinates; fills aux with the output channels.
 
@@ -303,7 +303,7 @@ _QS_BASE = 8
 _QS_BLOCKS = 15
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _local_solve_qs(t, r, rd, p, psi, minv, tab, rdd, w):
     """Accelerations rdd of the quasi-static model at (r, rd); fills the work vector ``w`` with
     the local solution (mesh stiffnesses, forces, u_s, u_n, contact sign). Contact: a planet's
@@ -426,7 +426,7 @@ def _local_solve_qs(t, r, rd, p, psi, minv, tab, rdd, w):
     return a_c
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _rhs_qs(t, q, qd, p, psi, minv, tab, qdd, aux, gen, phys, want_aux=True):
     """``_rhs`` of the quasi-static model (state q = [theta_L, e_out, e_m]); the output channels
     are those of the full model, with the local rates from the change of the local solution
