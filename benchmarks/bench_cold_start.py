@@ -56,7 +56,7 @@ def quickstart(work: Path, env: dict, label: str) -> float:
     out = work / "out" / "quickstart"
     shutil.rmtree(out, ignore_errors=True)
     wall, cpu = timed([sys.executable, "-m", "phm", "run", "pipelines/quickstart.toml"], cwd=work, env=env,
-                      stdout=subprocess.DEVNULL)
+                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     steps = {p.parent.name: json.loads(p.read_text()).get("seconds", float("nan")) for p in out.glob("*/step.json")}
     print(f"quickstart {label:5s} wall {wall:6.1f} s  cpu {cpu:6.1f} s  steps: "
           + ", ".join(f"{name} {s:.1f}" for name, s in sorted(steps.items(), key=lambda kv: -kv[1])))
