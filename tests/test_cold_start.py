@@ -72,13 +72,12 @@ def _fresh_venv(tmp: Path) -> Path:
     venv = tmp / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True)
     python = venv / "bin" / "python"
-    subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--no-deps", "-e",
-                    str(repo)], check=True, cwd=repo)
+    subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--no-deps", "-e", str(repo)], check=True, cwd=repo)
     return python
 
 
 @pytest.mark.slow
-def test_the_quickstart_from_a_fresh_install_with_nothing_compiled(tmp_path):
+def test_the_quickstart_from_a_fresh_install_with_nothing_compiled(tmp_path, record_property):
     python = _fresh_venv(tmp_path)
     repo = tmp_path / "repo"
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
@@ -98,4 +97,5 @@ def test_the_quickstart_from_a_fresh_install_with_nothing_compiled(tmp_path):
         assert isinstance(evaluation[key], float) and 0.0 <= evaluation[key] <= 1.0, (key, evaluation[key])
     assert 0.0 <= fleet["summary"]["alpha_lambda_pass_fraction"] <= 1.0
     assert re.search(r"rul \(rul\): running", proc.stdout)
+    record_property("cold_quickstart_wall_s", round(wall, 1))  # in the JUnit report; -s prints it too
     print(f"\ncold quickstart (fresh venv, empty numba cache): {wall:.0f} s wall")
