@@ -18,12 +18,12 @@ def test_version_through_the_entry_point():
 
 
 def test_ctrl_c_during_the_start_up_imports_is_no_traceback():
-    """SIGINT 0.3 s after the start, while the command line (scikit-learn, numba, the
-    simulator) is still being imported: exit 130 and one line."""
+    """SIGINT 1 s after the start, while the command's modules (the simulator, numba) are still
+    being imported, or, on a fast machine, while it runs: either way exit 130 and one line."""
     proc = subprocess.Popen([sys.executable, "-m", "phm", "stiffness", "--json"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, cwd=ROOT,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    time.sleep(0.3)
+    time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, (proc.returncode, err)

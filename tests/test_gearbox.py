@@ -276,7 +276,7 @@ def test_result_carries_parameters_and_rates():
 def test_bad_cases_are_rejected(ema):
     with pytest.raises(ValueError, match="GearboxCase.load: value 'brake'"):
         GearboxCase(sun_speed_rpm=100.0, input_torque_nm=1.0, load="brake")
-    with pytest.raises(ValueError, match="GearboxCase.crack_depth_m: value 0.01 m exceeds"):
+    with pytest.raises(ValueError, match="GearboxCase.crack_depth_m: value 0.01 m must lie in \\[0, "):
         ema.simulate(GearboxCase(sun_speed_rpm=100.0, input_torque_nm=1.0, crack_depth_m=0.01), 0.01, 8000.0)
     with pytest.raises(ValueError, match="duration_s: value -1"):
         ema.simulate(GearboxCase(sun_speed_rpm=100.0, input_torque_nm=1.0), -1, 8000.0)
