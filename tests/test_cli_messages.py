@@ -9,7 +9,7 @@ import re
 import numpy as np
 import pytest
 
-from phm.cli import build_parser, main
+from phm.cli import COMMANDS, build_parser, main
 from phm.data import Channel, Recording, rebuild_manifest, write_recording
 
 #: The one format of a bad value: the command, the option (or positional) as typed, the value, the rule.
@@ -165,7 +165,9 @@ def _leaf_parsers(parser):
 def test_every_option_has_help_and_every_optional_value_its_default():
     """A flag says what it does; an option that takes a value and is not required says its default."""
     undocumented = []
-    for parser in _leaf_parsers(build_parser()):
+    leaves = {parser.prog: parser for name in COMMANDS for parser in _leaf_parsers(build_parser(name))}
+    assert len(leaves) >= 15, sorted(leaves)  # every command's full parser was walked, not the listing's stubs
+    for parser in leaves.values():
         for action in parser._actions:
             if isinstance(action, argparse._HelpAction):
                 continue
@@ -178,8 +180,6 @@ def test_every_option_has_help_and_every_optional_value_its_default():
 
 def test_negative_numbers_in_e_notation_are_values_not_options():
     """``--sun-speed-rpm -5e3`` is a reversed speed (argparse alone takes it for an option)."""
-    from phm.cli import build_parser
-
-    args = build_parser().parse_args(["simulate", "gearbox", "--sun-speed-rpm", "-5e3", "--input-torque-nm", "-1.5E-1",
+    args = build_parser("simulate").parse_args(["simulate", "gearbox", "--sun-speed-rpm", "-5e3", "--input-torque-nm", "-1.5E-1",
                                       "--duration", "0.1", "--sample-rate", "8000", "--output", "x.csv"])
     assert (args.sun_speed_rpm, args.input_torque_nm) == (-5000.0, -0.15)
