@@ -9,9 +9,10 @@ below the command line knows option names.
 
 from __future__ import annotations
 
+import signal
 from typing import Any, NoReturn
 
-__all__ = ["ParameterError", "fail"]
+__all__ = ["ParameterError", "fail", "GenerationInterrupted"]
 
 
 class ParameterError(ValueError):
@@ -34,3 +35,20 @@ class ParameterError(ValueError):
 def fail(where: str, value: Any, rule: str) -> NoReturn:
     """Raise :class:`ParameterError`."""
     raise ParameterError(where, value, rule)
+
+
+class GenerationInterrupted(BaseException):
+    """SIGINT or SIGTERM stopped ``phm.data.generate.generate`` (a BaseException, as KeyboardInterrupt is, so
+    that no ``except Exception`` takes it for a failed recording). The pool is stopped, the
+    temporaries removed, the manifest of the ``complete`` recordings written; a rerun resumes."""
+
+    def __init__(self, signum: int):
+        self.signum = signum
+        self.complete: int | None = None
+        self.planned: int | None = None
+        super().__init__(f"interrupted by {signal.Signals(signum).name}")
+
+    @property
+    def exit_code(self) -> int:
+        """The shell's code for a process ended by this signal (130 for SIGINT, 143 for SIGTERM)."""
+        return 128 + self.signum

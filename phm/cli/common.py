@@ -40,8 +40,7 @@ from pathlib import Path
 from typing import Callable
 
 from phm.data.files import check_output_dir, check_output_file
-from phm.data.generate import GenerationInterrupted
-from phm.errors import ParameterError, fail
+from phm.errors import GenerationInterrupted, ParameterError, fail
 
 __all__ = ["Parser", "run", "finish", "emit", "number", "finite_float", "positive_float", "non_negative_float",
            "positive_int", "non_negative_int", "fraction", "Output", "add_overwrite", "check_outputs",

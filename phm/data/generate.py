@@ -64,7 +64,7 @@ from phm.data.format import (
 )
 from phm.data.manifest import DATASET_NAME, MANIFEST_NAME, ManifestEntry, entry_from_info, read_manifest, write_manifest
 from phm.data.recipe import Recipe, load_recipe
-from phm.errors import ParameterError, fail
+from phm.errors import GenerationInterrupted, ParameterError, fail
 from simulator.api import Scenario, simulate
 from simulator.ema import DEFAULT_FIDELITY, actuator_gearbox_model, ema_actuator
 from simulator.life import LifeScenario, simulate_life
@@ -82,23 +82,6 @@ FEATURE_CACHE_DIR = "features"
 
 class GenerationError(RuntimeError):
     """A failure that stops the whole generation (a life trajectory could not be computed)."""
-
-
-class GenerationInterrupted(BaseException):
-    """SIGINT or SIGTERM stopped :func:`generate` (a BaseException, as KeyboardInterrupt is, so
-    that no ``except Exception`` takes it for a failed recording). The pool is stopped, the
-    temporaries removed, the manifest of the ``complete`` recordings written; a rerun resumes."""
-
-    def __init__(self, signum: int):
-        self.signum = signum
-        self.complete: int | None = None
-        self.planned: int | None = None
-        super().__init__(f"interrupted by {signal.Signals(signum).name}")
-
-    @property
-    def exit_code(self) -> int:
-        """The shell's code for a process ended by this signal (130 for SIGINT, 143 for SIGTERM)."""
-        return 128 + self.signum
 
 
 class ForeignDataset(ParameterError):
