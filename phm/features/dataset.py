@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import time
 import warnings
 from dataclasses import asdict
@@ -55,6 +54,7 @@ import pandas as pd
 
 from tqdm.auto import tqdm
 
+from phm.data.files import atomic_write, atomic_write_bytes
 from phm.data.format import DataFormatError, read_info, unit_suffix
 from phm.errors import fail
 from phm.data.manifest import Dataset, dataset_meta
@@ -274,17 +274,8 @@ def write_feature_table(table: pd.DataFrame, path) -> Path:
     if p.is_dir():
         raise ValueError(f"-o: {path} is a directory")
     p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(p.name + ".tmp")
-    try:
-        if p.suffix == ".parquet":
-            table.to_parquet(tmp, index=False)
-        else:
-            table.to_csv(tmp, index=False)
-        os.replace(tmp, p)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return p
+    return atomic_write(p, lambda tmp: table.to_parquet(tmp, index=False) if p.suffix == ".parquet"
+                        else table.to_csv(tmp, index=False))
 
 
 # --------------------------------------------------------------------------------------
@@ -412,9 +403,7 @@ def feature_table(path, *, gear: GearTrain | None = None, window_s: float | None
         side = {"format": _CACHE_FORMAT, "params_key": pkey, "data_key": dkey, **doc, "files": stats,
                 "rows": len(table), "recordings": len(ds), "recorded_seconds": run["recorded_seconds"],
                 "seconds": run["seconds"], "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-        tmp = side_path.with_name(side_path.name + ".tmp")
-        tmp.write_text(json.dumps(side, indent=1, allow_nan=True), encoding="utf-8")
-        os.replace(tmp, side_path)
+        atomic_write_bytes(side_path, json.dumps(side, indent=1, allow_nan=True).encode("utf-8"))
         run["cache"] = str(table_path)
     except OSError as exc:
         warnings.warn(f"{cdir}: cannot write the feature cache ({exc}); the table is not cached", RuntimeWarning)
